@@ -150,6 +150,20 @@ def load_commands() -> list[tuple[str, ModuleType]]:
     return loaded
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: the version, then which implementation of the Allan cascade runs
+    ("compiled", built at install when a C compiler is present, or "numpy")."""
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: Any, option_string: str | None = None) -> None:
+        from bench.analysis import allan
+
+        note = "" if allan.compiled_available() else " (compiled kernel not built)"
+        sys.stdout.write(f"{parser.prog} {__version__}\nAllan kernel: {allan.kernel()}{note}\n")
+        sys.stdout.flush()
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The full parser with every subcommand (used by ``main`` and by the tests)."""
     parser = _Parser(
@@ -159,7 +173,8 @@ def build_parser() -> argparse.ArgumentParser:
                 "Start with 'bench demo': a simulated ADIS16488A through the whole tool."),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    parser.add_argument("--version", action=_VersionAction, nargs=0,
+                        help="print the version and the Allan kernel in use, and exit")
     common = _Parser(add_help=False)
     common.add_argument("-v", "--verbose", action="count", default=0,
                         help="more messages; a traceback on errors")

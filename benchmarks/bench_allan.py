@@ -8,8 +8,10 @@ Run: ``.venv/bin/python benchmarks/bench_allan.py`` (about 3 minutes on a 2-core
 * Peak memory: tracemalloc peak of one extra run, relative to the input's size (numpy reports
   its allocations to tracemalloc).
 * Max relative difference of the deviations against AllanTools.
-* Three axes: one (n, 3) call against three single-axis calls (each on a contiguous copy, as a
-  caller holding an (n, 3) array would do).
+* Three axes: one (n, 3) call against three single-axis calls, each on a contiguous copy of its
+  column (the copy is timed too) and each on the column view itself, for OADEV, MDEV, TOTDEV.
+* ``--kernel numpy`` runs the numpy implementation of the cascade instead of the compiled one
+  (the default when it is built); the kernel in use is printed first.
 * ``--long``: a memory-mapped int32 file of 24 h at 2460 SPS (212 544 000 samples, 850 MB) is
   written, analysed in a fresh process (OADEV octave + Welch PSD + rate noise density), its
   wall time and peak RSS (``VmHWM`` of the child) reported, and the file deleted.
@@ -38,6 +40,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench import analysis
+from bench.analysis import allan
 
 ESTIMATORS = ("oadev", "mdev", "totdev", "ohdev")
 TARGETS = {"oadev": 5.0, "mdev": 10.0, "totdev": 10.0}  # issue 2: speed-up at 1e7 samples
@@ -111,14 +114,30 @@ def bench_estimators(sizes: list[int], runs: int) -> list[dict[str, Any]]:
     return rows
 
 
-def bench_axes(n: int, runs: int) -> dict[str, Any]:
+def bench_axes(n: int, runs: int) -> list[dict[str, Any]]:
     y3 = np.random.default_rng(7).standard_normal((n, 3))
-    t_one, _ = median_time(lambda: analysis.oadev(y3, 1.0), runs)
-    t_three, _ = median_time(
-        lambda: [analysis.oadev(np.ascontiguousarray(y3[:, c]), 1.0) for c in range(3)], runs)
-    print(f"three axes, n={n:.0e}: one (n, 3) call {t_one:.3f} s, three calls {t_three:.3f} s "
-          f"({t_three / t_one:.2f}x)", flush=True)
-    return {"n": n, "one_call_s": t_one, "three_calls_s": t_three}
+    rows = []
+    for stat in ("oadev", "mdev", "totdev"):
+        fn = getattr(analysis, stat)
+
+        def one(fn: Callable[..., Any] = fn) -> Any:
+            return fn(y3, 1.0)
+
+        def copies(fn: Callable[..., Any] = fn) -> Any:
+            return [fn(np.ascontiguousarray(y3[:, c]), 1.0) for c in range(3)]
+
+        def views(fn: Callable[..., Any] = fn) -> Any:
+            return [fn(y3[:, c], 1.0) for c in range(3)]
+
+        t_one, _ = median_time(one, runs)
+        t_copies, _ = median_time(copies, runs)
+        t_views, _ = median_time(views, runs)
+        print(f"three axes {stat:6s} n={n:.0e}: one (n, 3) call {t_one:.3f} s; three calls "
+              f"on copies {t_copies:.3f} s ({t_copies / t_one:.2f}x), on column views "
+              f"{t_views:.3f} s ({t_views / t_one:.2f}x)", flush=True)
+        rows.append({"estimator": stat, "n": n, "one_call_s": t_one,
+                     "three_calls_copies_s": t_copies, "three_calls_views_s": t_views})
+    return rows
 
 
 def _vm_hwm_kib() -> int:
@@ -160,7 +179,8 @@ def bench_long(n: int) -> dict[str, Any]:
             mm[a:b] = np.rint(rng.standard_normal(b - a) * sigma_counts + 2**20).astype(np.int32)
         mm.flush()
         del mm
-        out = subprocess.run([sys.executable, __file__, "--long-child", str(path), str(n)],
+        out = subprocess.run([sys.executable, __file__, "--long-child", str(path), str(n),
+                              "--kernel", allan.kernel()],
                              check=True, capture_output=True, text=True)
         result = dict(json.loads(out.stdout.strip().splitlines()[-1]))
     finally:
@@ -182,15 +202,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--long-samples", type=int, default=LONG_SAMPLES)
     ap.add_argument("--long-child", nargs=2, metavar=("PATH", "N"), help=argparse.SUPPRESS)
     ap.add_argument("--json", metavar="PATH", help="also write the results as JSON")
+    ap.add_argument("--kernel", choices=allan.KERNELS, default=allan.kernel(),
+                    help="implementation of the cascade (default: %(default)s)")
+    ap.add_argument("--axes-samples", type=int, default=10**6,
+                    help="samples per axis of the three-axes comparison (default 1e6)")
     args = ap.parse_args(argv)
+    allan.use_kernel(args.kernel)
     if args.long_child:
         long_child(args.long_child[0], int(args.long_child[1]))
         return 0
+    print(f"Allan kernel: {allan.kernel()}", flush=True)
     sizes = [10**6] if args.quick else [10**6, 10**7]
-    results: dict[str, Any] = {"estimators": [], "axes": {}}
+    results: dict[str, Any] = {"kernel": allan.kernel(), "estimators": [], "axes": []}
     if not args.long_only:
         results["estimators"] = bench_estimators(sizes, args.runs)
-        results["axes"] = bench_axes(10**6, args.runs)
+        results["axes"] = bench_axes(args.axes_samples, args.runs)
     if args.long or args.long_only:
         results["long"] = bench_long(args.long_samples)
     failed = [f"{r['estimator']} x{r['speedup']:.1f} < x{TARGETS[r['estimator']]:g}"
@@ -202,6 +228,9 @@ def main(argv: list[str] | None = None) -> int:
         failed.append("totdev peak memory above 2x the input")
     if "long" in results and results["long"]["peak_rss_mib"] >= 1024:
         failed.append("24-hour record: peak RSS >= 1 GiB")
+    failed += [f"three axes {r['estimator']}: one call not cheaper than three"
+               for r in results["axes"]
+               if r["one_call_s"] >= min(r["three_calls_copies_s"], r["three_calls_views_s"])]
     print("targets:", "all met" if not failed else "NOT MET: " + "; ".join(failed))
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2))

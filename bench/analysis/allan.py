@@ -56,7 +56,10 @@ from __future__ import annotations
 
 import functools
 import math
+import os
+import types
 from collections.abc import Iterator, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -67,6 +70,12 @@ from bench.analysis import edf as _edf
 from bench.analysis._pages import PageReleaser
 from bench.analysis.units import check_integer_record
 from bench.errors import AnalysisError
+
+_compiled: types.ModuleType | None
+try:  # the optional compiled levels (bench/analysis/_kernels.c), built at install when possible
+    from bench.analysis import _kernels as _compiled
+except ImportError:  # no C compiler at install time: the numpy implementation does it all
+    _compiled = None
 
 #: Statistics computed here.
 STATISTICS: tuple[str, ...] = ("adev", "oadev", "mdev", "tdev", "hdev", "ohdev", "totdev")
@@ -93,8 +102,59 @@ _SCAN_ROWS = 1 << 18
 # Streamed prefix sums keep one carry every _STRIDE samples.
 _STRIDE = 1 << 15
 
+# Worker threads for the compiled whole-record levels (see _cascade); BENCH_ALLAN_THREADS=1
+# runs them in order.
+_THREADS = max(1, int(os.environ.get("BENCH_ALLAN_THREADS", "2") or 2))
+
 # Largest m-related factor for which the modified deviations keep their inner sums in int64.
 _INT64_LIMIT = 2**62
+
+
+#: Names accepted by :func:`use_kernel`.
+KERNELS: tuple[str, ...] = ("compiled", "numpy")
+_kernel_choice = ["compiled" if _compiled is not None else "numpy"]
+if os.environ.get("BENCH_ALLAN_KERNEL", "").strip().lower() == "numpy":
+    _kernel_choice[0] = "numpy"
+
+
+def _use_compiled() -> bool:
+    return _compiled is not None and _kernel_choice[0] == "compiled"
+
+
+def kernel() -> str:
+    """The implementation of the octave cascade in use: "compiled" or "numpy".
+
+    "compiled" runs each level of the in-memory octave cascade as one fused pass in C
+    (``bench/analysis/_kernels.c``, built by ``pip install`` when a C compiler is present);
+    "numpy" runs the same sums as cache-blocked numpy passes. Both give the same statistics to
+    rounding (the test suite holds them to 1e-12 relative). Set ``BENCH_ALLAN_KERNEL=numpy`` in
+    the environment, or call :func:`use_kernel`, to choose numpy.
+    """
+    return _kernel_choice[0]
+
+
+def compiled_available() -> bool:
+    """True when the compiled kernel was built and imports."""
+    return _compiled is not None
+
+
+def use_kernel(name: str) -> str:
+    """Select the cascade implementation ("compiled" or "numpy"); returns the previous one.
+
+    Raises
+    ------
+    AnalysisError
+        An unknown name, or "compiled" when the compiled kernel was not built.
+    """
+    if name not in KERNELS:
+        raise AnalysisError(f"unknown kernel {name!r}; valid: {', '.join(KERNELS)}")
+    if name == "compiled" and _compiled is None:
+        raise AnalysisError(
+            "the compiled kernel is not built (no C compiler when the package was installed); "
+            "reinstall with a C compiler present, or use the numpy kernel")
+    previous = _kernel_choice[0]
+    _kernel_choice[0] = name
+    return previous
 
 
 # ----------------------------------------------------------------------------------------------
@@ -303,6 +363,22 @@ class _Source:
         return out
 
 
+def _rows_into(src: _Source, start: int, stop: int, out: NDArray[Any],
+               int_offset: NDArray[Any] | None) -> None:
+    """Rows [start, stop) of a source, transposed into ``out`` (k, stop - start) in the working
+    dtype: float input less its mean, integer input less ``int_offset`` (exact in int64).
+    The values are those of ``src.rows`` (and of ``level1`` in the cascade), without the
+    intermediate copy."""
+    block = src.y[start:stop]
+    if src.pages is not None:
+        src.pages.note(int(block.nbytes))
+    if src.is_int:
+        off = np.zeros((src.k, 1), dtype=np.int64) if int_offset is None else int_offset
+        np.subtract(block.T, off, out=out, dtype=np.int64, casting="unsafe")
+    else:
+        np.subtract(block.T, src.centre[:, None], out=out, dtype=np.float64)
+
+
 def _validate_rate(rate_hz: float) -> float:
     try:
         rate = float(rate_hz)
@@ -369,9 +445,21 @@ def prepare_source(samples: ArrayLike, rate_hz: float, *, data_type: str = "rate
         totals = np.zeros(k)
         bad_count = np.zeros(k, dtype=np.int64)
         first_bad = np.full(k, -1, dtype=np.int64)
+        scaled = np.zeros(k)  # blocks whose plain sum overflows, summed as mean parts
+        ones = np.ones(min(n, _SCAN_ROWS))
         for a in range(0, n, _SCAN_ROWS):
             blk = np.asarray(y[a:a + _SCAN_ROWS], dtype=np.float64)
             pages.note(int(blk.nbytes))
+            # Column sums by one matrix-vector product (measured 2.7x faster than einsum on
+            # (n, 3) blocks). A finite sum proves every sample finite (a NaN or an infinity
+            # makes the sum NaN or infinite), so the element-wise check runs only when it
+            # is not: then it counts the non-finite samples, or finds none (an overflowing
+            # sum of huge but finite values) and the block's mean is summed scaled instead.
+            with np.errstate(over="ignore", invalid="ignore"):
+                sums = ones[:blk.shape[0]] @ blk
+            if np.isfinite(sums).all():
+                totals += sums
+                continue
             finite = np.isfinite(blk)
             if not finite.all():
                 for c in range(k):
@@ -381,7 +469,7 @@ def prepare_source(samples: ArrayLike, rate_hz: float, *, data_type: str = "rate
                         if first_bad[c] < 0:
                             first_bad[c] = a + int(bad[0])
             else:
-                totals += np.einsum("ij->j", blk)  # column sums; einsum is ~4x faster here
+                scaled += (blk / n).sum(axis=0)
         if bad_count.any():
             parts = [
                 f"column {c}: {int(bad_count[c])} NaN/inf, first at index {int(first_bad[c])}"
@@ -392,7 +480,7 @@ def prepare_source(samples: ArrayLike, rate_hz: float, *, data_type: str = "rate
                 "statistics need a gap-free record: cut the record at the gap or fill it "
                 "explicitly before analysis"
             )
-        centre = totals / n
+        centre = totals / n + scaled
     return _Source(y=y, rate_hz=rate, data_type=data_type, is_int=is_int, centre=centre,
                    half_range=half_range, int_centre=int_centre, int_lo=lo, int_hi=hi,
                    pages=pages)
@@ -504,7 +592,16 @@ class _ArrayPrefix(_MemoryPrefix):
         if buffer is None or buffer.shape[1] < self.M or buffer.dtype != self.dtype:
             buffer = np.empty((src.k, self.M), dtype=self.dtype)
         X = buffer[:, :self.M]
-        if src.data_type == "rate":
+        if src.data_type == "rate" and _use_compiled():
+            assert _compiled is not None
+            X[:, 0] = 0
+            carries: list[Any] = [0.0 if self.dtype == np.float64 else 0] * src.k
+            for a in range(0, src.n, _SCAN_ROWS):
+                b = min(a + _SCAN_ROWS, src.n)
+                blk = src.rows(a, b)
+                for c in range(src.k):  # one pass per row: the running sum, carried on
+                    carries[c] = _compiled.prefix(X[c, a + 1:b + 1], blk[c], carries[c])
+        elif src.data_type == "rate":
             X[:, 0] = 0
             carry = np.zeros(src.k, dtype=self.dtype)
             for a in range(0, src.n, _SCAN_ROWS):
@@ -736,6 +833,11 @@ def _sum_sq_total(P: _Prefix, m: int, interior: NDArray[np.float64]) -> NDArray[
     if isinstance(P, _StreamPrefix) and P.rate:
         return acc + _edge_sums_stream(P, m)
     M = P.M
+    if isinstance(P, _MemoryPrefix) and _use_compiled():
+        assert _compiled is not None
+        for c in range(P.k):
+            acc[c] += _compiled.total_edges(P.X[c], M, m)
+        return acc
     x_first = P.window(0, 1)[:, 0]
     x_last = P.window(M - 1, 1)[:, 0]
     # In-place ops on one block buffer (the ends of the top levels are millions of points).
@@ -975,9 +1077,26 @@ class _Decimator:
             self.parts[m].append(part)
             self.count[m] += part.shape[1]
 
+    def _wanted(self, m: int) -> bool:
+        return m in self.full or (m in self.ident and self.count[m] < NOISE_ID_MAX_POINTS)
+
     def feed(self, block: NDArray[Any]) -> None:
-        S = block
-        m = 1
+        # Start at the lowest level this block still contributes to (the identification levels
+        # fill up after their first NOISE_ID_MAX_POINTS values): S_m0 by one reshaped sum,
+        # then pair sums upwards. Levels below m0 are skipped, which is most of the work.
+        m0 = 1
+        while m0 < min(self.top, self.chunk) and not self._wanted(m0):
+            m0 *= 2
+        if not self._wanted(m0) and not (self.top > self.chunk and m0 == self.chunk):
+            return
+        if m0 == 1:
+            S = block
+        else:
+            q = block.shape[1] // m0
+            if q == 0:
+                return
+            S = block[:, :q * m0].reshape(block.shape[0], q, m0).sum(axis=2)
+        m = m0
         while True:
             self._take(m, S)
             if m >= self.top or m >= self.chunk:
@@ -1062,12 +1181,18 @@ def _cascade(src: _Source, wanted: dict[str, set[int]], noise_ms: set[int], *,
     values: dict[tuple[str, int], NDArray[np.float64]] = {}
     counts: dict[tuple[str, int], int] = {}
 
-    m_s = min(max(top, 1), _SMALL_TOP)
-    # Samples needed after a chunk: G_2m_s is built from 4 m_s - 2 of them, OHDEV at m_s reads
-    # D_m_s up to 3 m_s - 1 ahead, D_2m_s (OADEV, TOTDEV) 2 m_s - 1.
-    halo = (4 if top_g else 3 if wanted.get("ohdev") else 2) * m_s
-    chunk = max(_CHUNK, halo)
-    m_g = 2 * m_s  # first whole-record level
+    # The compiled kernel does every level as one fused pass over the whole record, so there
+    # are no chunked levels (m_s = 0) and the whole-record arrays start at level 1.
+    compiled = _compiled is not None and _kernel_choice[0] == "compiled" and not stream
+    if compiled:
+        m_s, halo, chunk, m_g = 0, 0, _SCAN_ROWS, 1
+    else:
+        m_s = min(max(top, 1), _SMALL_TOP)
+        # Samples needed after a chunk: G_2m_s is built from 4 m_s - 2 of them, OHDEV at m_s
+        # reads D_m_s up to 3 m_s - 1 ahead, D_2m_s (OADEV, TOTDEV) 2 m_s - 1.
+        halo = (4 if top_g else 3 if wanted.get("ohdev") else 2) * m_s
+        chunk = max(_CHUNK, halo)
+        m_g = 2 * m_s  # first whole-record level
     # Streamed (record larger than the memory budget): only the chunked levels run here; the
     # levels above m_s read windows of prefix sums computed on the fly.
     glob_d = top_d > m_s and not stream
@@ -1210,9 +1335,25 @@ def _cascade(src: _Source, wanted: dict[str, set[int]], noise_ms: set[int], *,
     # at a time (measured: a (k, L) block per numpy call spills the cache and is slower).
     for a in range(0, n_rate, chunk):
         own = min(chunk, n_rate - a)
+        first = D_glob if D_glob is not None else G_glob
+        if compiled and rate and first is not None:
+            # Level 1 of both cascades is the centred rate: written straight into place.
+            dst = first[:, a:a + own]
+            _rows_into(src, a, a + own, dst, centre if src.is_int else None)
+            if G_glob is not None and G_glob is not first:
+                G_glob[:, a:a + own] = dst
+            if strided_ms or noise_ms:
+                dec.feed(dst)
+            continue
         base_all = level1(a, min(a + chunk + halo, n_rate))
         if strided_ms or noise_ms:
             dec.feed(base_all[:, :own])
+        if compiled:  # level 1 of both cascades is the (centred) rate itself
+            if D_glob is not None:
+                D_glob[:, a:a + own] = base_all[:, :own]
+            if G_glob is not None:
+                G_glob[:, a:a + own] = base_all[:, :own]
+            continue
         for c in range(k):
             for key, v in do_chunk(a, c, base_all).items():
                 if key not in acc:
@@ -1230,11 +1371,39 @@ def _cascade(src: _Source, wanted: dict[str, set[int]], noise_ms: set[int], *,
             values[(s, m)] = acc[key]
 
     # ---- whole-record levels m_g .. top ----
+    # One task per (cascade, column). The compiled levels release the GIL, so with more than
+    # one task two threads run them side by side; the numpy levels run in order (their many
+    # short numpy calls contend for the GIL: measured slower with threads). Each task writes
+    # only its own row and its own dicts, so the results do not depend on the scheduling.
+    tasks: list[tuple[str, int]] = []
     if D_glob is not None:
-        for c in range(k):
-            one: dict[tuple[str, int], NDArray[np.float64]] = {}
-            _global_d(D_glob[c:c + 1], m_g, n_rate, wanted, top_d, None, one, counts)
-            _put_column(values, one, c, k)
+        tasks += [("d", c) for c in range(k)]
+    if G_glob is not None:
+        tasks += [("g", c) for c in range(k)]
+
+    def run_task(task: tuple[str, int]) -> tuple[dict[tuple[str, int], NDArray[np.float64]],
+                                                  dict[tuple[str, int], int]]:
+        kind, c = task
+        one: dict[tuple[str, int], NDArray[np.float64]] = {}
+        cnt: dict[tuple[str, int], int] = {}
+        if kind == "d":
+            assert D_glob is not None
+            _global_d(D_glob[c:c + 1], m_g, n_rate, wanted, top_d, None, one, cnt,
+                      compiled=compiled)
+        else:
+            assert G_glob is not None
+            _global_g(G_glob[c:c + 1], m_g, n_rate, mdev_ms, top_g, R, g_stays_int(m_g), one,
+                      cnt, compiled=compiled)
+        return one, cnt
+
+    if compiled and len(tasks) > 1 and _THREADS > 1:
+        with ThreadPoolExecutor(max_workers=min(_THREADS, len(tasks))) as pool:
+            outcomes = list(pool.map(run_task, tasks))
+    else:
+        outcomes = [run_task(t) for t in tasks]
+    for (_kind, c), (one, cnt) in zip(tasks, outcomes, strict=True):
+        _put_column(values, one, c, k)
+        counts.update(cnt)
     P_stream = _StreamPrefix(src) if stream else None
     if "totdev" in wanted:
         # TOTDEV = the OADEV sum (interior) plus the reflected end terms, read from the prefix
@@ -1252,12 +1421,6 @@ def _cascade(src: _Source, wanted: dict[str, set[int]], noise_ms: set[int], *,
             more = _window_sums(src, P_stream, rest, set())
             values.update(more.values)
             counts.update(more.counts)
-    if G_glob is not None:
-        for c in range(k):
-            one_g: dict[tuple[str, int], NDArray[np.float64]] = {}
-            _global_g(G_glob[c:c + 1], m_g, n_rate, mdev_ms, top_g, R, g_stays_int(m_g), one_g,
-                      counts)
-            _put_column(values, one_g, c, k)
 
     sums = dec.finish() if (strided_ms or noise_ms) else {}
     zs: dict[int, NDArray[np.float64] | None] = {}
@@ -1272,6 +1435,25 @@ def _cascade(src: _Source, wanted: dict[str, set[int]], noise_ms: set[int], *,
             values[(s, m)] = _sumsq(d)
             counts[(s, m)] = int(d.shape[1])
     return _Sums(values=values, counts=counts, z=zs)
+
+
+def _column(src: _Source, c: int) -> _Source:
+    """Column ``c`` of a validated source, as a one-column source (no copy of the samples)."""
+    sl = slice(c, c + 1)
+    return _Source(y=src.y[:, sl], rate_hz=src.rate_hz, data_type=src.data_type,
+                   is_int=src.is_int, centre=src.centre[sl], half_range=src.half_range[sl],
+                   int_centre=src.int_centre[sl], int_lo=src.int_lo[sl], int_hi=src.int_hi[sl],
+                   pages=src.pages)
+
+
+def _merge_columns(parts: list[_Sums]) -> _Sums:
+    """The sums of one-column cascades, stacked as those of one multi-column cascade."""
+    values = {key: np.concatenate([p.values[key] for p in parts]) for key in parts[0].values}
+    zs: dict[int, Any] = {}
+    for m in parts[0].z:
+        rows = [p.z[m] for p in parts]
+        zs[m] = None if any(r is None for r in rows) else np.concatenate(rows, axis=0)
+    return _Sums(values=values, counts=dict(parts[0].counts), z=zs)
 
 
 def _put_column(values: dict[tuple[str, int], NDArray[np.float64]],
@@ -1294,8 +1476,14 @@ def _cascade_count(s: str, m: int, n_rate: int) -> int:
 
 def _global_d(D: NDArray[Any], m: int, n_rate: int, wanted: dict[str, set[int]], top: int,
               edges: _Prefix | None, values: dict[tuple[str, int], NDArray[np.float64]],
-              counts: dict[tuple[str, int], int]) -> None:
-    """OADEV/TOTDEV/OHDEV at levels m .. top on the whole-record D_m, doubled in place."""
+              counts: dict[tuple[str, int], int], *, compiled: bool = False) -> None:
+    """OADEV/TOTDEV/OHDEV at levels m .. top on the whole-record D_m, doubled in place.
+
+    ``compiled``: all levels in one sweep of the compiled ``cascade_d`` per row.
+    """
+    if compiled:
+        _global_d_compiled(D, m, n_rate, wanted, top, values, counts)
+        return
     k = D.shape[0]
     LD = D.shape[1]
     b1buf = np.empty((k, _BLOCK), dtype=D.dtype)
@@ -1346,8 +1534,14 @@ def _global_d(D: NDArray[Any], m: int, n_rate: int, wanted: dict[str, set[int]],
 
 def _global_g(G: NDArray[Any], m: int, n_rate: int, ms: set[int], top: int, R: float,
               g_int: bool, values: dict[tuple[str, int], NDArray[np.float64]],
-              counts: dict[tuple[str, int], int]) -> None:
-    """MDEV/TDEV at levels m .. top on the whole-record G_m, doubled in place."""
+              counts: dict[tuple[str, int], int], *, compiled: bool = False) -> None:
+    """MDEV/TDEV at levels m .. top on the whole-record G_m, doubled in place.
+
+    ``compiled``: the levels in sweeps of the compiled ``cascade_g`` per row.
+    """
+    if compiled:
+        _global_g_compiled(G, m, ms, top, R, g_int, values, counts)
+        return
     k = G.shape[0]
     LG = G.shape[1]
     bbuf = np.empty((k, _BLOCK), dtype=G.dtype)
@@ -1390,6 +1584,85 @@ def _global_g(G: NDArray[Any], m: int, n_rate: int, ms: set[int], top: int, R: f
             break
         LG -= 2 * m
         m *= 2
+
+
+def _octaves(m: int, top: int) -> list[int]:
+    out = []
+    while m <= top:
+        out.append(m)
+        m *= 2
+    return out
+
+
+def _global_d_compiled(D: NDArray[Any], m: int, n_rate: int, wanted: dict[str, set[int]],
+                       top: int, values: dict[tuple[str, int], NDArray[np.float64]],
+                       counts: dict[tuple[str, int], int]) -> None:
+    """:func:`_global_d` by the compiled kernel: levels m .. top of each row in one sweep."""
+    assert _compiled is not None
+    k, LD = D.shape
+    levels = _octaves(m, top)
+    oh = "ohdev" in wanted
+    sums_d = np.zeros((k, len(levels)))
+    sums_h = np.zeros((k, len(levels)))
+    for c in range(k):
+        d, h = _compiled.cascade_d(D[c], LD, m, len(levels), False, oh)
+        sums_d[c], sums_h[c] = d, h
+    for i, mm in enumerate(levels):
+        here = {s for s, ms in wanted.items() if mm in ms}
+        if "oadev" in here:
+            values[("oadev", mm)] = sums_d[:, i].copy()
+            counts[("oadev", mm)] = LD - mm
+        if "totdev" in here:
+            values[("totdev", mm)] = sums_d[:, i].copy()  # interior; the caller adds the ends
+            counts[("totdev", mm)] = n_rate - 1
+        if "ohdev" in here:
+            values[("ohdev", mm)] = sums_h[:, i].copy()
+            counts[("ohdev", mm)] = LD - 2 * mm
+        LD -= mm
+
+
+def _global_g_compiled(G: NDArray[Any], m: int, ms: set[int], top: int, R: float, g_int: bool,
+                       values: dict[tuple[str, int], NDArray[np.float64]],
+                       counts: dict[tuple[str, int], int]) -> None:
+    """:func:`_global_g` by the compiled kernel: levels m .. top of each row, in one sweep per
+    run of integer levels and one per run of float levels (integer G turns float64 before the
+    first level whose next inner sums could leave int64, as in :func:`_global_g`)."""
+    assert _compiled is not None
+    k = G.shape[0]
+    levels = _octaves(m, top)
+    sums = np.zeros((k, len(levels)))
+    for c in range(k):
+        row = G[c]
+        LG = row.shape[0]
+        is_int = g_int
+        i = 0
+        while i < len(levels):
+            j = i
+            if is_int:
+                while j < len(levels) and not (2 * levels[j] <= top
+                                               and 4.0 * (2 * levels[j]) ** 2 * R >= _INT64_LIMIT):
+                    j += 1
+                if j == i:  # convert now, in place (same 8-byte slots), then go on in float64
+                    f = row.view(np.float64)
+                    for a in range(0, LG, _BLOCK):
+                        f[a:a + _BLOCK] = row[a:a + _BLOCK].astype(np.float64)
+                    row = f
+                    is_int = False
+                    continue
+            else:
+                j = len(levels)
+            last_advances = 2 * levels[j - 1] <= top
+            sums[c, i:j] = _compiled.cascade_g(row, LG, levels[i], j - i, last_advances)
+            for mm in levels[i:j]:
+                LG -= 2 * mm
+            i = j
+    LG0 = G.shape[1]
+    for i, mm in enumerate(levels):
+        if mm in ms:
+            for s in ("mdev", "tdev"):
+                values[(s, mm)] = sums[:, i].copy()
+                counts[(s, mm)] = LG0 - mm
+        LG0 -= 2 * mm
 
 
 def _window_sums(src: _Source, P: _Prefix, wanted: dict[str, set[int]],
@@ -1493,12 +1766,20 @@ def compute(samples: ArrayLike, rate_hz: float, *, statistics: Sequence[str] = (
     wanted = {s: {int(m) for m in plan[0]} for s, plan in plans.items()}
     every = set().union(*wanted.values())
     noise_ms = every if alpha is None else set()
+    need_d = bool(wanted.keys() & {"oadev", "totdev", "ohdev"})
     need_g = bool(wanted.keys() & {"mdev", "tdev"})
-    # D (and G) of every column.
-    cascade_bytes = src.k * src.n * 8 * (2 if need_g else 1)
+    # The cascade keeps whole-record arrays of D (OADEV, TOTDEV, OHDEV) and G (MDEV, TDEV) for
+    # each column: all columns at once when they fit the budget, else one column at a time,
+    # else (one column alone is too large) the streamed form.
+    column_bytes = src.n * 8 * (int(need_d) + int(need_g))
     if all(_is_pow2(m) for m in every):
-        stream = cascade_bytes > max_memory_bytes
-        sums = _cascade(src, wanted, noise_ms, stream=stream)
+        if src.k * column_bytes <= max_memory_bytes:
+            sums = _cascade(src, wanted, noise_ms)
+        elif src.k > 1 and column_bytes <= max_memory_bytes:
+            sums = _merge_columns([_cascade(_column(src, c), wanted, noise_ms)
+                                   for c in range(src.k)])
+        else:
+            sums = _cascade(src, wanted, noise_ms, stream=True)
     else:
         sums = _window_sums(src, _make_prefix(src, max_memory_bytes), wanted, noise_ms)
     noise = _assign_alpha(sums.z, src.k, alpha) if alpha is None else \
@@ -1518,6 +1799,11 @@ def compute(samples: ArrayLike, rate_hz: float, *, statistics: Sequence[str] = (
             else:
                 var[:, j] = ss / (norm[s] * m * m * n)
             nterms[j] = n
+        if not np.isfinite(var).all():
+            raise AnalysisError(
+                f"{s.upper()} overflowed float64: the samples' differences are too large to "
+                "square (above ~1e150 in their unit); rescale the samples (e.g. to a smaller "
+                "unit) before analysis")
         tau = ms.astype(np.float64) / src.rate_hz
         dev = np.sqrt(np.maximum(var, 0.0))
         if data_type == "phase":

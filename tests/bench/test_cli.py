@@ -216,7 +216,11 @@ def test_version_prints_the_one_version_number(capsys: pytest.CaptureFixture[str
     from drivers import __version__
 
     assert main(["--version"]) == 0
-    assert capsys.readouterr().out.strip() == f"bench {__version__}"
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == f"bench {__version__}"
+    from bench.analysis import allan
+
+    assert lines[1].startswith(f"Allan kernel: {allan.kernel()}")
 
 
 def _readme_command_lines() -> list[str]:

@@ -13,6 +13,9 @@ from scipy import signal, stats
 from bench.analysis import edf
 from bench.errors import AnalysisError
 
+# The cascade is not involved here: run once, on the package's default kernel.
+pytestmark = pytest.mark.kernels("default")
+
 
 @pytest.mark.parametrize("alpha", [2, 1, 0, -1, -2])
 @pytest.mark.parametrize(("d", "overlapping", "modified"),

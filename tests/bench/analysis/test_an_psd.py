@@ -11,6 +11,9 @@ from scipy import signal
 from bench.analysis import psd
 from bench.errors import AnalysisError
 
+# The cascade is not involved here: run once, on the package's default kernel.
+pytestmark = pytest.mark.kernels("default")
+
 
 def test_streamed_welch_equals_one_scipy_call_on_the_whole_record() -> None:
     rng = np.random.default_rng(1)

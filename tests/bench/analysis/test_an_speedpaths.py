@@ -20,6 +20,9 @@ import pytest
 from bench import analysis
 from bench.analysis import allan
 
+# These are the numpy kernel's own fast paths (the compiled kernel has none of them).
+pytestmark = pytest.mark.kernels("numpy")
+
 # 300 000 samples: several 65 536-sample chunks, so every cache-blocked level m <= 2048 has
 # chunks with at least 8 m terms (the condition for the sum-of-squares form).
 N = 300_000

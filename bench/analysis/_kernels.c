@@ -1,0 +1,600 @@
+/*
+ * Compiled inner loops of the Allan-family octave cascade (bench/analysis/allan.py).
+ *
+ * Each call does one level m of a doubling cascade on one channel, in place, in a single pass
+ * over the array: the sum of squared lag-m differences (the statistic at m) and, when asked, the
+ * array of the next level 2m. The numpy implementation in allan.py computes the same sums with
+ * several array passes per level; this one fuses them (one read of each element per level).
+ *
+ *   level_d(D, n, m, advance, ohdev) -> (sum_j (D[j+m] - D[j])^2           over j < n - m,
+ *                                        sum_j (D[j+2m] - 2 D[j+m] + D[j])^2 over j < n - 2m)
+ *       D holds the m-sample window sums D_m of the rate; with advance, D[j] becomes
+ *       D[j] + D[j+m] = D_2m[j] for j < n - m. (OADEV, TOTDEV interior, OHDEV.)
+ *   level_g(G, n, m, advance) -> sum_j (G[j+m] - G[j])^2 over j < n - m
+ *       G holds the m-sums of D_m (G_m); with advance, G[j] becomes
+ *       G[j] + 2 G[j+m] + G[j+2m] = G_2m[j] for j < n - 2m. (MDEV, TDEV.)
+ *
+ * The arrays are 1-D C-contiguous float64 or int64 buffers (Python buffer protocol; no numpy
+ * headers are needed to build this). Integer arrays are differenced exactly in int64 and each
+ * difference is converted to double once; the caller guarantees that no int64 value or
+ * difference overflows (allan.py checks the bound before each level). Every element is read
+ * before it is written and each write goes to an index no later iteration reads, so the in-place
+ * update is exact in forward order.
+ *
+ * Sums: four interleaved partial sums per block of BLOCK terms, block totals added with
+ * Neumaier's compensated summation, so the rounding error of a sum is that of a BLOCK-term sum
+ * (about 1e-13 relative at worst), whatever the record length.
+ *
+ * The loops release the GIL (a live view or capture thread keeps running during an analysis).
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <stdint.h>
+
+#define BLOCK 4096
+
+typedef struct {
+    double sum;
+    double comp;
+} acc_t;
+
+static inline void acc_add(acc_t *a, double x)
+{
+    double t = a->sum + x;
+    if (fabs(a->sum) >= fabs(x))
+        a->comp += (a->sum - t) + x;
+    else
+        a->comp += (x - t) + a->sum;
+    a->sum = t;
+}
+
+static inline double acc_value(const acc_t *a) { return a->sum + a->comp; }
+
+/* ---- one level of the D cascade over a range of j ------------------------------------------ */
+
+/* j in [lo_all, hi_all): adds (D[j+m] - D[j])^2 to *ad and, for j < n2, the second difference
+ * (D[j+2m] - 2 D[j+m] + D[j])^2 to *ah; with advance, D[j] = D[j] + D[j+m]. */
+#define DEFINE_RANGE_D(NAME, T)                                                                  \
+    static void NAME(T *D, Py_ssize_t lo_all, Py_ssize_t hi_all, Py_ssize_t m, Py_ssize_t n2,    \
+                     int advance, acc_t *ad, acc_t *ah)                                          \
+    {                                                                                            \
+        for (Py_ssize_t lo = lo_all; lo < hi_all; lo += BLOCK) {                                 \
+            Py_ssize_t hi = lo + BLOCK < hi_all ? lo + BLOCK : hi_all;                           \
+            double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;                                       \
+            double h0 = 0.0, h1 = 0.0;                                                           \
+            Py_ssize_t j = lo;                                                                   \
+            Py_ssize_t hh = hi < n2 ? hi : n2;                                                   \
+            for (; j + 1 < hh; j += 2) {                                                         \
+                T a0 = D[j], a1 = D[j + 1];                                                      \
+                T b0 = D[j + m], b1 = D[j + m + 1];                                              \
+                T c0 = D[j + 2 * m], c1 = D[j + 2 * m + 1];                                      \
+                double d0 = (double)(b0 - a0), d1 = (double)(b1 - a1);                           \
+                double e0 = (double)((c0 - b0) - (b0 - a0));                                     \
+                double e1 = (double)((c1 - b1) - (b1 - a1));                                     \
+                s0 += d0 * d0; s1 += d1 * d1;                                                    \
+                h0 += e0 * e0; h1 += e1 * e1;                                                    \
+                if (advance) { D[j] = a0 + b0; D[j + 1] = a1 + b1; }                             \
+            }                                                                                    \
+            for (; j < hh; j++) {                                                                \
+                T a = D[j], b = D[j + m], c = D[j + 2 * m];                                      \
+                double d = (double)(b - a), e = (double)((c - b) - (b - a));                     \
+                s0 += d * d; h0 += e * e;                                                        \
+                if (advance) D[j] = a + b;                                                       \
+            }                                                                                    \
+            if (advance) {                                                                       \
+                for (; j + 3 < hi; j += 4) {                                                     \
+                    T a0 = D[j], a1 = D[j + 1], a2 = D[j + 2], a3 = D[j + 3];                    \
+                    T b0 = D[j + m], b1 = D[j + m + 1], b2 = D[j + m + 2], b3 = D[j + m + 3];    \
+                    double d0 = (double)(b0 - a0), d1 = (double)(b1 - a1);                       \
+                    double d2 = (double)(b2 - a2), d3 = (double)(b3 - a3);                       \
+                    s0 += d0 * d0; s1 += d1 * d1; s2 += d2 * d2; s3 += d3 * d3;                  \
+                    D[j] = a0 + b0; D[j + 1] = a1 + b1; D[j + 2] = a2 + b2; D[j + 3] = a3 + b3;  \
+                }                                                                                \
+            } else {                                                                             \
+                for (; j + 3 < hi; j += 4) {                                                     \
+                    double d0 = (double)(D[j + m] - D[j]);                                       \
+                    double d1 = (double)(D[j + m + 1] - D[j + 1]);                               \
+                    double d2 = (double)(D[j + m + 2] - D[j + 2]);                               \
+                    double d3 = (double)(D[j + m + 3] - D[j + 3]);                               \
+                    s0 += d0 * d0; s1 += d1 * d1; s2 += d2 * d2; s3 += d3 * d3;                  \
+                }                                                                                \
+            }                                                                                    \
+            for (; j < hi; j++) {                                                                \
+                T a = D[j], b = D[j + m];                                                        \
+                double d = (double)(b - a);                                                      \
+                s0 += d * d;                                                                     \
+                if (advance) D[j] = a + b;                                                       \
+            }                                                                                    \
+            acc_add(ad, (s0 + s1) + (s2 + s3));                                                  \
+            acc_add(ah, h0 + h1);                                                                \
+        }                                                                                        \
+    }
+
+DEFINE_RANGE_D(range_d_f64, double)
+DEFINE_RANGE_D(range_d_i64, int64_t)
+
+/* ---- one level of the G cascade over a range of j ------------------------------------------ */
+
+/* j in [lo_all, hi_all): adds (G[j+m] - G[j])^2 to *acc; for j < nu (0 when not advancing),
+ * G[j] = G[j] + 2 G[j+m] + G[j+2m]. */
+#define DEFINE_RANGE_G(NAME, T)                                                                  \
+    static void NAME(T *G, Py_ssize_t lo_all, Py_ssize_t hi_all, Py_ssize_t m, Py_ssize_t nu,    \
+                     acc_t *acc)                                                                 \
+    {                                                                                            \
+        for (Py_ssize_t lo = lo_all; lo < hi_all; lo += BLOCK) {                                 \
+            Py_ssize_t hi = lo + BLOCK < hi_all ? lo + BLOCK : hi_all;                           \
+            Py_ssize_t hu = hi < nu ? hi : nu;                                                   \
+            double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;                                       \
+            Py_ssize_t j = lo;                                                                   \
+            for (; j + 3 < hu; j += 4) {                                                         \
+                T a0 = G[j], a1 = G[j + 1], a2 = G[j + 2], a3 = G[j + 3];                        \
+                T b0 = G[j + m], b1 = G[j + m + 1], b2 = G[j + m + 2], b3 = G[j + m + 3];        \
+                T c0 = G[j + 2 * m], c1 = G[j + 2 * m + 1];                                      \
+                T c2 = G[j + 2 * m + 2], c3 = G[j + 2 * m + 3];                                  \
+                double d0 = (double)(b0 - a0), d1 = (double)(b1 - a1);                           \
+                double d2 = (double)(b2 - a2), d3 = (double)(b3 - a3);                           \
+                s0 += d0 * d0; s1 += d1 * d1; s2 += d2 * d2; s3 += d3 * d3;                      \
+                G[j] = (a0 + c0) + (b0 + b0); G[j + 1] = (a1 + c1) + (b1 + b1);                  \
+                G[j + 2] = (a2 + c2) + (b2 + b2); G[j + 3] = (a3 + c3) + (b3 + b3);              \
+            }                                                                                    \
+            for (; j < hu; j++) {                                                                \
+                T a = G[j], b = G[j + m], c = G[j + 2 * m];                                      \
+                double d = (double)(b - a);                                                      \
+                s0 += d * d;                                                                     \
+                G[j] = (a + c) + (b + b);                                                        \
+            }                                                                                    \
+            for (; j + 3 < hi; j += 4) {                                                         \
+                double d0 = (double)(G[j + m] - G[j]);                                           \
+                double d1 = (double)(G[j + m + 1] - G[j + 1]);                                   \
+                double d2 = (double)(G[j + m + 2] - G[j + 2]);                                   \
+                double d3 = (double)(G[j + m + 3] - G[j + 3]);                                   \
+                s0 += d0 * d0; s1 += d1 * d1; s2 += d2 * d2; s3 += d3 * d3;                      \
+            }                                                                                    \
+            for (; j < hi; j++) {                                                                \
+                double d = (double)(G[j + m] - G[j]);                                            \
+                s0 += d * d;                                                                     \
+            }                                                                                    \
+            acc_add(acc, (s0 + s1) + (s2 + s3));                                                 \
+        }                                                                                        \
+    }
+
+DEFINE_RANGE_G(range_g_f64, double)
+DEFINE_RANGE_G(range_g_i64, int64_t)
+
+/* ---- several levels in one sweep ------------------------------------------------------------ *
+ *
+ * Levels m0, 2 m0, 4 m0, ... run as a wavefront over the one array: level l processes j only
+ * once level l-1 has written every position j + reach_l reads (reach = m, or 2 m when it reads
+ * D[j+2m] / G[j+2m]), so each level works on data its predecessor has just written, while it
+ * is still in the cache, instead of one whole-record pass per level. Level l overwrites
+ * position p only after level l-1 is past p + reach_l, i.e. after every read of p at the older
+ * state; results are those of level-by-level passes (up to the order of the additions).
+ */
+#define MAX_LEVELS 62
+#define SWEEP 8192 /* level 0 advances this many j per round */
+
+#define DEFINE_CASCADE_D(NAME, T, RANGE)                                                         \
+    static void NAME(T *D, Py_ssize_t n, Py_ssize_t m0, int nlev, int advance_last, int ohdev,   \
+                     double *out_d, double *out_h)                                               \
+    {                                                                                            \
+        Py_ssize_t F[MAX_LEVELS] = {0}, n1[MAX_LEVELS] = {0}, n2[MAX_LEVELS] = {0};              \
+        Py_ssize_t reach[MAX_LEVELS] = {0};                                                      \
+        acc_t ad[MAX_LEVELS], ah[MAX_LEVELS];                                                    \
+        Py_ssize_t L = n;                                                                        \
+        for (int l = 0; l < nlev; l++) {                                                         \
+            Py_ssize_t m = m0 << l;                                                              \
+            n1[l] = L - m > 0 ? L - m : 0;                                                       \
+            n2[l] = ohdev && L - 2 * m > 0 ? L - 2 * m : 0;                                      \
+            reach[l] = ohdev ? 2 * m : m;                                                        \
+            F[l] = 0;                                                                            \
+            ad[l].sum = ad[l].comp = ah[l].sum = ah[l].comp = 0.0;                               \
+            L = L - m > 0 ? L - m : 0;                                                           \
+        }                                                                                        \
+        while (F[nlev - 1] < n1[nlev - 1]) {                                                     \
+            for (int l = 0; l < nlev; l++) {                                                     \
+                Py_ssize_t lim;                                                                  \
+                if (l == 0)                                                                      \
+                    lim = F[0] + SWEEP < n1[0] ? F[0] + SWEEP : n1[0];                           \
+                else if (F[l - 1] >= n1[l - 1])                                                  \
+                    lim = n1[l];                                                                 \
+                else {                                                                           \
+                    lim = F[l - 1] - reach[l];                                                   \
+                    if (lim > n1[l]) lim = n1[l];                                                \
+                }                                                                                \
+                if (lim > F[l]) {                                                                \
+                    int adv = l < nlev - 1 || advance_last;                                      \
+                    RANGE(D, F[l], lim, m0 << l, n2[l], adv, &ad[l], &ah[l]);                    \
+                    F[l] = lim;                                                                  \
+                }                                                                                \
+            }                                                                                    \
+        }                                                                                        \
+        for (int l = 0; l < nlev; l++) {                                                         \
+            out_d[l] = acc_value(&ad[l]);                                                        \
+            out_h[l] = acc_value(&ah[l]);                                                        \
+        }                                                                                        \
+    }
+
+DEFINE_CASCADE_D(cascade_d_f64, double, range_d_f64)
+DEFINE_CASCADE_D(cascade_d_i64, int64_t, range_d_i64)
+
+#define DEFINE_CASCADE_G(NAME, T, RANGE)                                                         \
+    static void NAME(T *G, Py_ssize_t n, Py_ssize_t m0, int nlev, int advance_last,              \
+                     double *out)                                                                \
+    {                                                                                            \
+        Py_ssize_t F[MAX_LEVELS] = {0}, n1[MAX_LEVELS] = {0}, nu[MAX_LEVELS] = {0};              \
+        acc_t acc[MAX_LEVELS];                                                                   \
+        Py_ssize_t L = n;                                                                        \
+        for (int l = 0; l < nlev; l++) {                                                         \
+            Py_ssize_t m = m0 << l;                                                              \
+            int adv = l < nlev - 1 || advance_last;                                              \
+            n1[l] = L - m > 0 ? L - m : 0;                                                       \
+            nu[l] = adv && L - 2 * m > 0 ? L - 2 * m : 0;                                        \
+            F[l] = 0;                                                                            \
+            acc[l].sum = acc[l].comp = 0.0;                                                      \
+            L = L - 2 * m > 0 ? L - 2 * m : 0;                                                   \
+        }                                                                                        \
+        while (F[nlev - 1] < n1[nlev - 1]) {                                                     \
+            for (int l = 0; l < nlev; l++) {                                                     \
+                Py_ssize_t lim;                                                                  \
+                if (l == 0)                                                                      \
+                    lim = F[0] + SWEEP < n1[0] ? F[0] + SWEEP : n1[0];                           \
+                else if (F[l - 1] >= n1[l - 1])                                                  \
+                    lim = n1[l];                                                                 \
+                else {                                                                           \
+                    lim = F[l - 1] - 2 * (m0 << l);                                              \
+                    if (lim > n1[l]) lim = n1[l];                                                \
+                }                                                                                \
+                if (lim > F[l]) {                                                                \
+                    RANGE(G, F[l], lim, m0 << l, nu[l], &acc[l]);                                \
+                    F[l] = lim;                                                                  \
+                }                                                                                \
+            }                                                                                    \
+        }                                                                                        \
+        for (int l = 0; l < nlev; l++)                                                           \
+            out[l] = acc_value(&acc[l]);                                                         \
+    }
+
+DEFINE_CASCADE_G(cascade_g_f64, double, range_g_f64)
+DEFINE_CASCADE_G(cascade_g_i64, int64_t, range_g_i64)
+
+/* ---- prefix sums and TOTDEV's reflected ends ----------------------------------------------- */
+
+/* out[i] = start + x[0] + ... + x[i]; returns the last value (start when n == 0). Integers wrap
+ * modulo 2^64 exactly as numpy's int64 cumsum does (see units.exact_sample_limit: every
+ * difference the statistics take is still exact), done in unsigned arithmetic. */
+static double prefix_f64(double *out, const double *x, Py_ssize_t n, double start)
+{
+    double s = start;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        s += x[i];
+        out[i] = s;
+    }
+    return s;
+}
+
+static int64_t prefix_i64(int64_t *out, const int64_t *x, Py_ssize_t n, int64_t start)
+{
+    uint64_t s = (uint64_t)start;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        s += (uint64_t)x[i];
+        out[i] = (int64_t)s;
+    }
+    return (int64_t)s;
+}
+
+/* TOTDEV's end terms at m on M phase points X (NIST SP 1065 eq. 25 with the record reflected
+ * about both ends): left centres i = 1..m-1 with X*_{i-m} = 2 X_0 - X_{m-i}, right centres
+ * i = M-m..M-2 with X*_{i+m} = 2 X_{M-1} - X_{2(M-1)-i-m}. Returns the sum of the squared
+ * second differences of both ends. */
+#define DEFINE_EDGES(NAME, T, U, CONV)                                                           \
+    static double NAME(const T *X, Py_ssize_t M, Py_ssize_t m)                                   \
+    {                                                                                            \
+        acc_t acc = {0.0, 0.0};                                                                  \
+        double s = 0.0;                                                                          \
+        Py_ssize_t count = 0;                                                                    \
+        U x0 = (U)X[0], xl = (U)X[M - 1];                                                        \
+        for (Py_ssize_t i = 1; i < m; i++) {                                                     \
+            U d = (U)X[i + m] - (U)X[m - i] - (U)X[i] - (U)X[i] + x0 + x0;                       \
+            double v = CONV(d);                                                                  \
+            s += v * v;                                                                          \
+            if (++count == BLOCK) { acc_add(&acc, s); s = 0.0; count = 0; }                      \
+        }                                                                                        \
+        for (Py_ssize_t i = M - m; i < M - 1; i++) {                                             \
+            U d = (U)X[i - m] - (U)X[2 * (M - 1) - i - m] - (U)X[i] - (U)X[i] + xl + xl;         \
+            double v = CONV(d);                                                                  \
+            s += v * v;                                                                          \
+            if (++count == BLOCK) { acc_add(&acc, s); s = 0.0; count = 0; }                      \
+        }                                                                                        \
+        acc_add(&acc, s);                                                                        \
+        return acc_value(&acc);                                                                  \
+    }
+
+#define AS_DOUBLE(d) ((double)(d))
+#define AS_SIGNED(d) ((double)(int64_t)(d))
+DEFINE_EDGES(edges_f64, double, double, AS_DOUBLE)
+DEFINE_EDGES(edges_i64, int64_t, uint64_t, AS_SIGNED)
+
+/* ---- Python wrappers ----------------------------------------------------------------------- */
+
+/* A writable, C-contiguous buffer with its format; -1 with an error set otherwise. */
+static int get_buffer(PyObject *obj, Py_buffer *view)
+{
+    return PyObject_GetBuffer(obj, view, PyBUF_C_CONTIGUOUS | PyBUF_WRITABLE | PyBUF_FORMAT);
+}
+
+/* 0: float64, 1: int64, -1: error set. */
+static int buffer_kind(Py_buffer *view, Py_ssize_t n, Py_ssize_t m)
+{
+    const char *f = view->format ? view->format : "B";
+    if (*f == '<' || *f == '=' || *f == '@') f++;
+    int kind = -1;
+    if (view->itemsize == 8 && f[0] == 'd' && f[1] == '\0')
+        kind = 0;
+    else if (view->itemsize == 8 && (f[0] == 'q' || f[0] == 'l') && f[1] == '\0')
+        kind = 1;
+    if (kind < 0) {
+        PyErr_Format(PyExc_TypeError,
+                     "array of format '%s' (itemsize %zd): a float64 or int64 array is needed",
+                     view->format ? view->format : "?", view->itemsize);
+        return -1;
+    }
+    if (view->ndim != 1) {
+        PyErr_Format(PyExc_ValueError, "array has %d dimensions; a 1-D array is needed",
+                     view->ndim);
+        return -1;
+    }
+    if (n < 0 || n > view->shape[0]) {
+        PyErr_Format(PyExc_ValueError, "length %zd outside the array's 0..%zd", n,
+                     view->shape[0]);
+        return -1;
+    }
+    if (m < 1) {
+        PyErr_Format(PyExc_ValueError, "averaging factor m=%zd must be >= 1", m);
+        return -1;
+    }
+    return kind;
+}
+
+static PyObject *py_level_d(PyObject *self, PyObject *args)
+{
+    Py_buffer view;
+    PyObject *obj;
+    Py_ssize_t n, m;
+    int advance, ohdev;
+    if (!PyArg_ParseTuple(args, "Onnpp", &obj, &n, &m, &advance, &ohdev))
+        return NULL;
+    if (get_buffer(obj, &view) < 0)
+        return NULL;
+    int kind = buffer_kind(&view, n, m);
+    if (kind < 0) {
+        PyBuffer_Release(&view);
+        return NULL;
+    }
+    acc_t ad = {0.0, 0.0}, ah = {0.0, 0.0};
+    Py_ssize_t n1 = n - m > 0 ? n - m : 0, n2 = ohdev && n - 2 * m > 0 ? n - 2 * m : 0;
+    Py_BEGIN_ALLOW_THREADS
+    if (kind == 0)
+        range_d_f64((double *)view.buf, 0, n1, m, n2, advance, &ad, &ah);
+    else
+        range_d_i64((int64_t *)view.buf, 0, n1, m, n2, advance, &ad, &ah);
+    Py_END_ALLOW_THREADS
+    PyBuffer_Release(&view);
+    return Py_BuildValue("(dd)", acc_value(&ad), acc_value(&ah));
+}
+
+static PyObject *py_level_g(PyObject *self, PyObject *args)
+{
+    Py_buffer view;
+    PyObject *obj;
+    Py_ssize_t n, m;
+    int advance;
+    if (!PyArg_ParseTuple(args, "Onnp", &obj, &n, &m, &advance))
+        return NULL;
+    if (get_buffer(obj, &view) < 0)
+        return NULL;
+    int kind = buffer_kind(&view, n, m);
+    if (kind < 0) {
+        PyBuffer_Release(&view);
+        return NULL;
+    }
+    acc_t acc = {0.0, 0.0};
+    Py_ssize_t n1 = n - m > 0 ? n - m : 0, nu = advance && n - 2 * m > 0 ? n - 2 * m : 0;
+    Py_BEGIN_ALLOW_THREADS
+    if (kind == 0)
+        range_g_f64((double *)view.buf, 0, n1, m, nu, &acc);
+    else
+        range_g_i64((int64_t *)view.buf, 0, n1, m, nu, &acc);
+    Py_END_ALLOW_THREADS
+    PyBuffer_Release(&view);
+    return PyFloat_FromDouble(acc_value(&acc));
+}
+
+static PyObject *list_of(const double *v, int n)
+{
+    PyObject *list = PyList_New(n);
+    if (list == NULL)
+        return NULL;
+    for (int i = 0; i < n; i++) {
+        PyObject *x = PyFloat_FromDouble(v[i]);
+        if (x == NULL) {
+            Py_DECREF(list);
+            return NULL;
+        }
+        PyList_SET_ITEM(list, i, x);
+    }
+    return list;
+}
+
+static int check_levels(Py_ssize_t m0, int nlev)
+{
+    if (nlev < 1 || nlev > MAX_LEVELS || m0 < 1 || (m0 << (nlev - 1)) >> (nlev - 1) != m0) {
+        PyErr_Format(PyExc_ValueError, "levels=%d from m0=%zd: allowed 1..%d levels, m0 >= 1",
+                     nlev, m0, MAX_LEVELS);
+        return -1;
+    }
+    return 0;
+}
+
+static PyObject *py_cascade_d(PyObject *self, PyObject *args)
+{
+    Py_buffer view;
+    PyObject *obj;
+    Py_ssize_t n, m0;
+    int nlev, advance_last, ohdev;
+    if (!PyArg_ParseTuple(args, "Onnipp", &obj, &n, &m0, &nlev, &advance_last, &ohdev))
+        return NULL;
+    if (check_levels(m0, nlev) < 0 || get_buffer(obj, &view) < 0)
+        return NULL;
+    int kind = buffer_kind(&view, n, m0);
+    if (kind < 0) {
+        PyBuffer_Release(&view);
+        return NULL;
+    }
+    double sd[MAX_LEVELS], sh[MAX_LEVELS];
+    Py_BEGIN_ALLOW_THREADS
+    if (kind == 0)
+        cascade_d_f64((double *)view.buf, n, m0, nlev, advance_last, ohdev, sd, sh);
+    else
+        cascade_d_i64((int64_t *)view.buf, n, m0, nlev, advance_last, ohdev, sd, sh);
+    Py_END_ALLOW_THREADS
+    PyBuffer_Release(&view);
+    PyObject *a = list_of(sd, nlev), *b = a ? list_of(sh, nlev) : NULL;
+    if (b == NULL) {
+        Py_XDECREF(a);
+        return NULL;
+    }
+    return Py_BuildValue("(NN)", a, b);
+}
+
+static PyObject *py_cascade_g(PyObject *self, PyObject *args)
+{
+    Py_buffer view;
+    PyObject *obj;
+    Py_ssize_t n, m0;
+    int nlev, advance_last;
+    if (!PyArg_ParseTuple(args, "Onnip", &obj, &n, &m0, &nlev, &advance_last))
+        return NULL;
+    if (check_levels(m0, nlev) < 0 || get_buffer(obj, &view) < 0)
+        return NULL;
+    int kind = buffer_kind(&view, n, m0);
+    if (kind < 0) {
+        PyBuffer_Release(&view);
+        return NULL;
+    }
+    double s[MAX_LEVELS];
+    Py_BEGIN_ALLOW_THREADS
+    if (kind == 0)
+        cascade_g_f64((double *)view.buf, n, m0, nlev, advance_last, s);
+    else
+        cascade_g_i64((int64_t *)view.buf, n, m0, nlev, advance_last, s);
+    Py_END_ALLOW_THREADS
+    PyBuffer_Release(&view);
+    return list_of(s, nlev);
+}
+
+static PyObject *py_prefix(PyObject *self, PyObject *args)
+{
+    PyObject *oout, *ox, *ostart;
+    Py_buffer out, x;
+    if (!PyArg_ParseTuple(args, "OOO", &oout, &ox, &ostart))
+        return NULL;
+    if (get_buffer(oout, &out) < 0)
+        return NULL;
+    if (PyObject_GetBuffer(ox, &x, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) {
+        PyBuffer_Release(&out);
+        return NULL;
+    }
+    PyObject *result = NULL;
+    int ko = buffer_kind(&out, out.ndim == 1 ? out.shape[0] : 0, 1);
+    int kx = ko < 0 ? -1 : buffer_kind(&x, x.ndim == 1 ? x.shape[0] : 0, 1);
+    if (kx < 0)
+        goto done;
+    if (ko != kx || out.shape[0] != x.shape[0]) {
+        PyErr_SetString(PyExc_ValueError, "out and x must have the same dtype and length");
+        goto done;
+    }
+    Py_ssize_t n = x.shape[0];
+    if (ko == 0) {
+        double start = PyFloat_AsDouble(ostart), last;
+        if (start == -1.0 && PyErr_Occurred())
+            goto done;
+        Py_BEGIN_ALLOW_THREADS
+        last = prefix_f64((double *)out.buf, (const double *)x.buf, n, start);
+        Py_END_ALLOW_THREADS
+        result = PyFloat_FromDouble(last);
+    } else {
+        long long start = PyLong_AsLongLong(ostart);
+        int64_t last;
+        if (start == -1 && PyErr_Occurred())
+            goto done;
+        Py_BEGIN_ALLOW_THREADS
+        last = prefix_i64((int64_t *)out.buf, (const int64_t *)x.buf, n, (int64_t)start);
+        Py_END_ALLOW_THREADS
+        result = PyLong_FromLongLong((long long)last);
+    }
+done:
+    PyBuffer_Release(&x);
+    PyBuffer_Release(&out);
+    return result;
+}
+
+static PyObject *py_total_edges(PyObject *self, PyObject *args)
+{
+    PyObject *obj;
+    Py_buffer view;
+    Py_ssize_t M, m;
+    if (!PyArg_ParseTuple(args, "Onn", &obj, &M, &m))
+        return NULL;
+    if (PyObject_GetBuffer(obj, &view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0)
+        return NULL;
+    int kind = buffer_kind(&view, M, m);
+    if (kind >= 0 && (2 * m > M - 1 || M < 3)) {
+        PyErr_Format(PyExc_ValueError,
+                     "m=%zd needs at least 2 m + 1 phase points (M=%zd) for TOTDEV's ends", m, M);
+        kind = -1;
+    }
+    if (kind < 0) {
+        PyBuffer_Release(&view);
+        return NULL;
+    }
+    double s;
+    Py_BEGIN_ALLOW_THREADS
+    s = kind == 0 ? edges_f64((const double *)view.buf, M, m)
+                  : edges_i64((const int64_t *)view.buf, M, m);
+    Py_END_ALLOW_THREADS
+    PyBuffer_Release(&view);
+    return PyFloat_FromDouble(s);
+}
+
+static PyMethodDef methods[] = {
+    {"cascade_d", py_cascade_d, METH_VARARGS,
+     "cascade_d(D, n, m0, levels, advance_last, ohdev) -> ([OADEV sums], [OHDEV sums]): "
+     "level_d at m0, 2 m0, ... (levels of them) in one cache-friendly sweep; every level but "
+     "the last advances, the last only with advance_last."},
+    {"cascade_g", py_cascade_g, METH_VARARGS,
+     "cascade_g(G, n, m0, levels, advance_last) -> [MDEV sums]: level_g at m0, 2 m0, ... in "
+     "one sweep (see cascade_d)."},
+    {"prefix", py_prefix, METH_VARARGS,
+     "prefix(out, x, start) -> last: out[i] = start + x[0] + ... + x[i] (int64 wraps modulo "
+     "2^64 like numpy's cumsum). out, x: 1-D C-contiguous, both float64 or both int64."},
+    {"total_edges", py_total_edges, METH_VARARGS,
+     "total_edges(X, M, m) -> sum of TOTDEV's squared second differences at m over the "
+     "reflected ends of the M phase points X (centres 1..m-1 and M-m..M-2)."},
+    {"level_d", py_level_d, METH_VARARGS,
+     "level_d(D, n, m, advance, ohdev) -> (sum of (D[j+m]-D[j])^2 over j < n-m, sum of "
+     "(D[j+2m]-2D[j+m]+D[j])^2 over j < n-2m if ohdev else 0.0); with advance, D[j] += D[j+m] "
+     "for j < n-m, in place. D: 1-D C-contiguous float64 or int64."},
+    {"level_g", py_level_g, METH_VARARGS,
+     "level_g(G, n, m, advance) -> sum of (G[j+m]-G[j])^2 over j < n-m; with advance, "
+     "G[j] = G[j] + 2 G[j+m] + G[j+2m] for j < n-2m, in place. G: 1-D C-contiguous float64 "
+     "or int64."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "_kernels",
+    "Compiled single-pass levels of the Allan-family octave cascade (see allan.py).", -1,
+    methods, NULL, NULL, NULL, NULL,
+};
+
+PyMODINIT_FUNC PyInit__kernels(void) { return PyModule_Create(&module); }

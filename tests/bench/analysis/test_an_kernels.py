@@ -1,0 +1,292 @@
+"""The compiled cascade levels (bench/analysis/_kernels.c) against their definitions and against
+the numpy kernel, the kernel switch, threads, and the column-at-a-time memory fallback.
+
+Each test here chooses its kernels itself (``kernels("default")``), so it runs once.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from typing import Any
+
+import numpy as np
+import pytest
+
+from bench import analysis
+from bench.analysis import allan
+from bench.errors import AnalysisError
+
+pytestmark = pytest.mark.kernels("default")
+
+compiled = pytest.mark.skipif(
+    not allan.compiled_available(),
+    reason="compiled kernel not built (no C compiler at install): numpy kernel only")
+
+STATS = ("adev", "oadev", "mdev", "tdev", "hdev", "ohdev", "totdev")
+
+
+def _kernels() -> Any:
+    from bench.analysis import _kernels
+
+    return _kernels
+
+
+def _on(kernel: str, stat: str, y: np.ndarray, rate: float, **kw: Any) -> Any:
+    previous = allan.use_kernel(kernel)
+    try:
+        return getattr(analysis, stat)(y, rate, **kw)
+    finally:
+        allan.use_kernel(previous)
+
+
+# ---- the C functions against their definitions -----------------------------------------------
+
+@compiled
+@pytest.mark.parametrize("dtype", [np.float64, np.int64])
+@pytest.mark.parametrize("m", [1, 2, 3, 5, 64])
+def test_level_d_is_the_lag_m_difference_sum_and_the_doubling(dtype: Any, m: int) -> None:
+    rng = np.random.default_rng(m)
+    D = (rng.integers(-1000, 1000, 1000) if dtype is np.int64
+         else rng.standard_normal(1000)).astype(dtype)
+    n = 997  # fewer than the array holds: the tail must be neither read nor written
+    ref = D.astype(np.float64)[:n]
+    want_d = math.fsum(((ref[m:] - ref[:-m]) ** 2).tolist())
+    want_h = math.fsum(((ref[2 * m:] - 2 * ref[m:-m] + ref[:-2 * m]) ** 2).tolist())
+    tail = D[n - m:].copy()
+    got_d, got_h = _kernels().level_d(D, n, m, True, True)
+    # Sums of ~1000 squares: blocked partial sums against fsum differ by a few ulp (ints:
+    # every difference is exact, only the sum rounds).
+    assert got_d == pytest.approx(want_d, rel=1e-14)
+    assert got_h == pytest.approx(want_h, rel=1e-14)
+    np.testing.assert_array_equal(D[:n - m], (ref[:n - m] + ref[m:n]).astype(dtype))
+    np.testing.assert_array_equal(D[n - m:], tail)  # beyond the new length: untouched
+
+
+@compiled
+@pytest.mark.parametrize("dtype", [np.float64, np.int64])
+@pytest.mark.parametrize("m", [1, 2, 7, 100])
+def test_level_g_is_the_mdev_inner_sum_and_its_doubling(dtype: Any, m: int) -> None:
+    rng = np.random.default_rng(100 + m)
+    G = (rng.integers(-10**6, 10**6, 1200) if dtype is np.int64
+         else rng.standard_normal(1200)).astype(dtype)
+    n = 1100
+    ref = G.astype(np.float64)[:n]
+    want = math.fsum(((ref[m:] - ref[:-m]) ** 2).tolist())
+    before = G.copy()
+    got = _kernels().level_g(G, n, m, True)
+    assert got == pytest.approx(want, rel=1e-14)
+    nu = n - 2 * m
+    # ints: exact; floats: (a + c) + 2b rounds like the reference expression written so
+    np.testing.assert_array_equal(G[:nu], ((before[:nu] + before[2 * m:n]) + 2 * before[m:n - m]))
+    np.testing.assert_array_equal(G[nu:], before[nu:])
+    # without advance nothing is written
+    again = G.copy()
+    _kernels().level_g(again, nu, m, False)
+    np.testing.assert_array_equal(again, G)
+
+
+@compiled
+def test_level_functions_reject_what_they_cannot_process() -> None:
+    k = _kernels()
+    with pytest.raises(TypeError, match="float64 or int64"):
+        k.level_d(np.zeros(8, dtype=np.int32), 8, 1, False, False)
+    with pytest.raises(ValueError, match="contiguous"):
+        k.level_g(np.zeros(16)[::2], 8, 1, False)
+    with pytest.raises(ValueError, match="1-D"):
+        k.level_g(np.zeros((2, 4)), 2, 1, False)
+    with pytest.raises(ValueError, match="length 9 outside"):
+        k.level_g(np.zeros(8), 9, 1, False)
+    with pytest.raises(ValueError, match="m=0 must be >= 1"):
+        k.level_d(np.zeros(8), 8, 0, False, False)
+    ro = np.zeros(8)
+    ro.flags.writeable = False
+    with pytest.raises((ValueError, BufferError), match="read-only"):
+        k.level_g(ro, 8, 1, True)
+    # fewer points than one term: zero terms, a zero sum, nothing written
+    z = np.arange(4.0)
+    assert k.level_d(z, 4, 4, True, True) == (0.0, 0.0)
+    np.testing.assert_array_equal(z, np.arange(4.0))
+
+
+@compiled
+def test_level_releases_the_gil() -> None:
+    """A long level leaves the interpreter to other threads (a live view keeps drawing).
+
+    A ticker thread wakes every 1 ms and records the time. While a C call holds the GIL no
+    Python code can run in another thread, so ticks stamped well inside the calls (from 2 ms
+    after each started) show that the calls released it.
+    """
+    D = np.random.default_rng(5).standard_normal(8_000_000)
+    ticks: list[float] = []
+    stop = threading.Event()
+
+    def ticker() -> None:
+        while not stop.is_set():
+            ticks.append(time.perf_counter())
+            time.sleep(0.001)
+
+    t = threading.Thread(target=ticker)
+    t.start()
+    windows = []
+    try:
+        for _ in range(10):
+            t0 = time.perf_counter()
+            _kernels().level_d(D, D.size, 3, False, True)  # ~10 ms: three streams of 64 MB
+            windows.append((t0 + 0.002, time.perf_counter()))
+    finally:
+        stop.set()
+        t.join()
+    inside = sum(1 for x in ticks for lo, hi in windows if lo < x < hi)
+    # ~8 ms of window per call: ~8 ticks per call when released. A call that holds the GIL
+    # lets at most about one tick through at its very end (measured with sorted() on a long
+    # list, which holds it: 1 per call), so 3 per call separates the two.
+    assert inside >= 3 * len(windows), (inside, [hi - lo for lo, hi in windows])
+
+
+# ---- the two kernels give the same statistics --------------------------------------------------
+
+def _records() -> dict[str, tuple[np.ndarray, str]]:
+    rng = np.random.default_rng(2026)
+    return {
+        "white float": (rng.standard_normal(70_000), "rate"),
+        "random walk float": (np.cumsum(rng.standard_normal(70_000)), "rate"),
+        "int32 counts, offset 2^30": (
+            (rng.integers(-4000, 4000, 70_000) + 2**30).astype(np.int32), "rate"),
+        "three columns float32": (rng.standard_normal((40_000, 3)).astype(np.float32), "rate"),
+        "phase float": (np.cumsum(rng.standard_normal(70_000)), "phase"),
+        "phase int64": (np.cumsum(rng.integers(-50, 50, 70_000)), "phase"),
+        # Full-range int32, 140 000 samples: MDEV up to m = 2^15; the integer G cascade turns
+        # float64 before the level whose next inner sums could leave int64 (see below).
+        "int32 full range": (rng.integers(-2**31, 2**31, 140_000, dtype=np.int64)
+                             .astype(np.int32), "rate"),
+    }
+
+
+@compiled
+@pytest.mark.parametrize("record", list(_records()))
+def test_compiled_and_numpy_kernels_agree(record: str) -> None:
+    y, data_type = _records()[record]
+    for stat in STATS:
+        a = _on("compiled", stat, y, 100.0, data_type=data_type)
+        b = _on("numpy", stat, y, 100.0, data_type=data_type)
+        np.testing.assert_array_equal(a.tau, b.tau)
+        np.testing.assert_array_equal(a.n, b.n)
+        np.testing.assert_array_equal(a.edf, b.edf)  # same noise identification
+        # Different summation orders of the same float64 terms: a few ulp per level; 1e-12 is
+        # ~5000 ulp, far above that and far below anything that shows in a result.
+        np.testing.assert_allclose(a.dev, b.dev, rtol=1e-12, atol=0.0, err_msg=stat)
+
+
+@compiled
+def test_integer_g_cascade_turns_float_before_it_could_overflow(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """R = 2^31 (full-range int32): 4 (2m)^2 R reaches 2^62 at m = 2^14, so levels 1 .. 2^13
+    run on int64 and 2^14 .. 2^15 on float64, and MDEV still matches the exact reference."""
+    y = _records()["int32 full range"][0]
+    seen: list[tuple[str, int, int]] = []
+    real: Any = allan._compiled
+
+    class Spy:
+        def __getattr__(self, name: str) -> Any:
+            return getattr(real, name)
+
+        def cascade_g(self, row: np.ndarray, n: int, m0: int, levels: int, last: bool) -> Any:
+            seen.append((row.dtype.name, m0, levels))
+            return real.cascade_g(row, n, m0, levels, last)
+
+    monkeypatch.setattr(allan, "_compiled", Spy())
+    got = _on("compiled", "mdev", y, 1.0)
+    assert seen == [("int64", 1, 14), ("float64", 2**14, 2)]
+    monkeypatch.undo()
+    ref = _on("numpy", "mdev", y, 1.0)
+    np.testing.assert_allclose(got.dev, ref.dev, rtol=1e-12)
+
+
+@compiled
+def test_compiled_kernel_keeps_integer_offsets_bit_identical() -> None:
+    rng = np.random.default_rng(77)
+    base = rng.integers(-30000, 30000, 50_000)
+    for stat in ("oadev", "mdev", "totdev", "ohdev"):
+        r0 = _on("compiled", stat, base.astype(np.int32), 10.0)
+        r1 = _on("compiled", stat, (base + 2**30).astype(np.int32), 10.0)
+        np.testing.assert_array_equal(r0.dev, r1.dev)
+
+
+@compiled
+def test_threaded_columns_give_the_same_bits(monkeypatch: pytest.MonkeyPatch) -> None:
+    y = np.random.default_rng(8).standard_normal((60_000, 3))
+    monkeypatch.setattr(allan, "_THREADS", 2)
+    two = _on("compiled", "totdev", y, 1.0)
+    monkeypatch.setattr(allan, "_THREADS", 1)
+    one = _on("compiled", "totdev", y, 1.0)
+    np.testing.assert_array_equal(two.dev, one.dev)
+
+
+# ---- the switch ---------------------------------------------------------------------------
+
+def test_kernel_switch_names_and_errors(monkeypatch: pytest.MonkeyPatch) -> None:
+    assert allan.kernel() in allan.KERNELS
+    with pytest.raises(AnalysisError, match="unknown kernel 'fortran'; valid: compiled, numpy"):
+        allan.use_kernel("fortran")
+    previous = allan.use_kernel("numpy")
+    try:
+        assert allan.kernel() == "numpy"
+        monkeypatch.setattr(allan, "_compiled", None)
+        assert not allan.compiled_available()
+        with pytest.raises(AnalysisError, match="compiled kernel is not built"):
+            allan.use_kernel("compiled")
+        assert allan.kernel() == "numpy"
+    finally:
+        monkeypatch.undo()
+        allan.use_kernel(previous)
+
+
+def test_without_the_compiled_module_the_numpy_kernel_computes_everything(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """What an install without a C compiler gets: same results, from numpy."""
+    y = np.random.default_rng(4).standard_normal(20_000)
+    want = analysis.mdev(y, 1.0)
+    monkeypatch.setattr(allan, "_compiled", None)
+    got = analysis.mdev(y, 1.0)
+    np.testing.assert_allclose(got.dev, want.dev, rtol=1e-12)
+
+
+# ---- memory: columns one at a time before streaming ---------------------------------------
+
+def test_columns_go_one_at_a_time_when_all_at_once_exceed_the_budget(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    y = np.random.default_rng(9).standard_normal((30_000, 3))
+    calls: list[tuple[int, bool]] = []
+    original = allan._cascade
+
+    def spy(src: Any, *args: Any, **kwargs: Any) -> Any:
+        calls.append((src.k, bool(kwargs.get("stream", False))))
+        return original(src, *args, **kwargs)
+
+    joint = analysis.compute(y, 1.0, statistics=("oadev", "mdev"))
+    monkeypatch.setattr(allan, "_cascade", spy)
+    # D and G of one column: 2 x 8 bytes x 30 000 = 480 kB; of three: 1.44 MB.
+    split = analysis.compute(y, 1.0, statistics=("oadev", "mdev"), max_memory_bytes=500_000)
+    assert calls == [(1, False)] * 3  # in memory, column by column, not streamed
+    for s in ("oadev", "mdev"):
+        np.testing.assert_array_equal(split[s].dev, joint[s].dev)
+        np.testing.assert_array_equal(split[s].edf, joint[s].edf)
+    calls.clear()
+    analysis.compute(y, 1.0, statistics=("oadev",), max_memory_bytes=100_000)
+    assert calls == [(3, True)]  # one column alone (240 kB) is over: streamed
+
+
+def test_mdev_alone_budgets_only_its_own_array(monkeypatch: pytest.MonkeyPatch) -> None:
+    y = np.random.default_rng(10).standard_normal((30_000, 3))
+    calls: list[tuple[int, bool]] = []
+    original = allan._cascade
+
+    def spy(src: Any, *args: Any, **kwargs: Any) -> Any:
+        calls.append((src.k, bool(kwargs.get("stream", False))))
+        return original(src, *args, **kwargs)
+
+    monkeypatch.setattr(allan, "_cascade", spy)
+    analysis.mdev(y, 1.0, max_memory_bytes=3 * 30_000 * 8)  # G of three columns, no D
+    assert calls == [(3, False)]
