@@ -50,6 +50,7 @@ from typing import Any, TypeVar
 import numpy as np
 import numpy.typing as npt
 
+from bench.analysis.allan import kernel as allan_kernel
 from bench.errors import BenchError
 from bench.report import format_number, format_table
 
@@ -895,6 +896,7 @@ def run_suite(
         "numpy": np.__version__,
         "machine": platform.machine(),
         "cpus": _cpu_count(),
+        "allan_kernel": allan_kernel(),
     }
     truth = {"arw_dps_rts": TRUE_N_DPS_RTS, "bias_instability_dps": TRUE_B_DPS,
              "rrw_dps_per_rts": TRUE_K_DPS_RTS, "rate_hz": SYNTH_RATE_HZ,
