@@ -204,8 +204,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", metavar="PATH", help="also write the results as JSON")
     ap.add_argument("--kernel", choices=allan.KERNELS, default=allan.kernel(),
                     help="implementation of the cascade (default: %(default)s)")
-    ap.add_argument("--axes-samples", type=int, default=10**6,
-                    help="samples per axis of the three-axes comparison (default 1e6)")
+    ap.add_argument("--axes-samples", type=int, nargs="+", default=None,
+                    help="samples per axis of the three-axes comparison (default 1e6 and 1e7; "
+                         "1e6 with --quick)")
     args = ap.parse_args(argv)
     allan.use_kernel(args.kernel)
     if args.long_child:
@@ -216,7 +217,8 @@ def main(argv: list[str] | None = None) -> int:
     results: dict[str, Any] = {"kernel": allan.kernel(), "estimators": [], "axes": []}
     if not args.long_only:
         results["estimators"] = bench_estimators(sizes, args.runs)
-        results["axes"] = bench_axes(args.axes_samples, args.runs)
+        axes_sizes = args.axes_samples or ([10**6] if args.quick else [10**6, 10**7])
+        results["axes"] = [row for n in axes_sizes for row in bench_axes(n, args.runs)]
     if args.long or args.long_only:
         results["long"] = bench_long(args.long_samples)
     failed = [f"{r['estimator']} x{r['speedup']:.1f} < x{TARGETS[r['estimator']]:g}"

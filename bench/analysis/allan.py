@@ -1125,7 +1125,7 @@ class _Decimator:
 
 
 def _cascade(src: _Source, wanted: dict[str, set[int]], noise_ms: set[int], *,
-             stream: bool = False) -> _Sums:
+             stream: bool = False, threads: int | None = None) -> _Sums:
     """All statistics at power-of-two m from overlapping window sums D_m and G_m.
 
     D_m[j] = y_j + ... + y_{j+m-1} (m-sample sums of the rate) and G_m = the m-sample sums of
@@ -1396,8 +1396,9 @@ def _cascade(src: _Source, wanted: dict[str, set[int]], noise_ms: set[int], *,
                       cnt, compiled=compiled)
         return one, cnt
 
-    if compiled and len(tasks) > 1 and _THREADS > 1:
-        with ThreadPoolExecutor(max_workers=min(_THREADS, len(tasks))) as pool:
+    workers = _THREADS if threads is None else threads
+    if compiled and len(tasks) > 1 and workers > 1:
+        with ThreadPoolExecutor(max_workers=min(workers, len(tasks))) as pool:
             outcomes = list(pool.map(run_task, tasks))
     else:
         outcomes = [run_task(t) for t in tasks]
@@ -1773,8 +1774,19 @@ def compute(samples: ArrayLike, rate_hz: float, *, statistics: Sequence[str] = (
     # else (one column alone is too large) the streamed form.
     column_bytes = src.n * 8 * (int(need_d) + int(need_g))
     if all(_is_pow2(m) for m in every):
+        mapped = src.pages is not None and src.pages.mm is not None
         if src.k * column_bytes <= max_memory_bytes:
-            sums = _cascade(src, wanted, noise_ms)
+            if _use_compiled() and src.k > 1 and _THREADS > 1 and not mapped:
+                # Columns side by side on two threads, each through the whole cascade (its
+                # compiled loops and most of its numpy copies release the GIL). A memory-mapped
+                # record instead goes through once for all columns (one read of the file).
+                with ThreadPoolExecutor(max_workers=min(_THREADS, src.k)) as pool:
+                    parts = list(pool.map(
+                        lambda c: _cascade(_column(src, c), wanted, noise_ms, threads=1),
+                        range(src.k)))
+                sums = _merge_columns(parts)
+            else:
+                sums = _cascade(src, wanted, noise_ms)
         elif src.k > 1 and column_bytes <= max_memory_bytes:
             sums = _merge_columns([_cascade(_column(src, c), wanted, noise_ms)
                                    for c in range(src.k)])

@@ -215,13 +215,26 @@ def test_compiled_kernel_keeps_integer_offsets_bit_identical() -> None:
 
 
 @compiled
-def test_threaded_columns_give_the_same_bits(monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("stats", [("totdev",), ("oadev", "mdev", "ohdev")])
+def test_threaded_columns_give_the_same_bits(monkeypatch: pytest.MonkeyPatch,
+                                             stats: tuple[str, ...]) -> None:
+    """Two threads (columns side by side, or D and G side by side) against one (all columns
+    in one pass): the same arithmetic on each row, so the same bits, EDFs included."""
     y = np.random.default_rng(8).standard_normal((60_000, 3))
-    monkeypatch.setattr(allan, "_THREADS", 2)
-    two = _on("compiled", "totdev", y, 1.0)
-    monkeypatch.setattr(allan, "_THREADS", 1)
-    one = _on("compiled", "totdev", y, 1.0)
-    np.testing.assert_array_equal(two.dev, one.dev)
+    previous = allan.use_kernel("compiled")
+    try:
+        monkeypatch.setattr(allan, "_THREADS", 2)
+        two = analysis.compute(y, 1.0, statistics=stats)
+        two_single = analysis.compute(y[:, 1], 1.0, statistics=stats)
+        monkeypatch.setattr(allan, "_THREADS", 1)
+        one = analysis.compute(y, 1.0, statistics=stats)
+        one_single = analysis.compute(y[:, 1], 1.0, statistics=stats)
+    finally:
+        allan.use_kernel(previous)
+    for s in stats:
+        np.testing.assert_array_equal(two[s].dev, one[s].dev)
+        np.testing.assert_array_equal(two[s].edf, one[s].edf)
+        np.testing.assert_array_equal(two_single[s].dev, one_single[s].dev)
 
 
 # ---- the switch ---------------------------------------------------------------------------
@@ -265,6 +278,7 @@ def test_columns_go_one_at_a_time_when_all_at_once_exceed_the_budget(
         calls.append((src.k, bool(kwargs.get("stream", False))))
         return original(src, *args, **kwargs)
 
+    monkeypatch.setattr(allan, "_THREADS", 1)  # all columns at once when they fit
     joint = analysis.compute(y, 1.0, statistics=("oadev", "mdev"))
     monkeypatch.setattr(allan, "_cascade", spy)
     # D and G of one column: 2 x 8 bytes x 30 000 = 480 kB; of three: 1.44 MB.
@@ -279,6 +293,7 @@ def test_columns_go_one_at_a_time_when_all_at_once_exceed_the_budget(
 
 
 def test_mdev_alone_budgets_only_its_own_array(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(allan, "_THREADS", 1)  # else the columns go one per thread anyway
     y = np.random.default_rng(10).standard_normal((30_000, 3))
     calls: list[tuple[int, bool]] = []
     original = allan._cascade
