@@ -1,6 +1,6 @@
 """Allan-family speed and memory against AllanTools, three axes at once, and a 24-hour record.
 
-Run: ``.venv/bin/python benchmarks/bench_allan.py`` (about 3 minutes on a 2-core machine;
+Run: ``.venv/bin/python benchmarks/bench_allan.py`` (about 4 minutes on a 2-core machine;
 ``--quick`` for 1e6 only, ``--long`` adds the 24-hour memory-mapped record, ~2 minutes more).
 
 * Same process, same white-noise data (float64, seeded), octave taus, median of ``--runs`` (5)
@@ -9,7 +9,10 @@ Run: ``.venv/bin/python benchmarks/bench_allan.py`` (about 3 minutes on a 2-core
   its allocations to tracemalloc).
 * Max relative difference of the deviations against AllanTools.
 * Three axes: one (n, 3) call against three single-axis calls, each on a contiguous copy of its
-  column (the copy is timed too) and each on the column view itself, for OADEV, MDEV, TOTDEV.
+  column (the copy is timed too) and each on the column view itself, for OADEV, MDEV, TOTDEV,
+  at 1e6 and 1e7 samples per axis, interleaved run by run (the three variants see the same
+  machine and allocator state; which one runs first otherwise shifts page-fault costs by tens
+  of ms at 1e6). ``--axes-only`` runs just this part.
 * ``--kernel numpy`` runs the numpy implementation of the cascade instead of the compiled one
   (the default when it is built); the kernel in use is printed first.
 * ``--long``: a memory-mapped int32 file of 24 h at 2460 SPS (212 544 000 samples, 850 MB) is
@@ -114,29 +117,43 @@ def bench_estimators(sizes: list[int], runs: int) -> list[dict[str, Any]]:
     return rows
 
 
+def _three_calls(fn: Callable[..., Any], y3: np.ndarray, copy: bool) -> list[Any]:
+    """One call per column: on a contiguous copy of it (timed too), or on the column view."""
+    return [fn(np.ascontiguousarray(y3[:, c]) if copy else y3[:, c], 1.0) for c in range(3)]
+
+
 def bench_axes(n: int, runs: int) -> list[dict[str, Any]]:
+    """One (n, 3) call against three single-axis calls, interleaved run by run (one, copies,
+    views) so that a drift of the machine's speed hits all three alike; at 1e6 samples (tens
+    of ms per call) at least 15 runs. Reports the medians and the median per-run ratio."""
     y3 = np.random.default_rng(7).standard_normal((n, 3))
+    runs = max(runs, 15) if n <= 10**6 else runs
     rows = []
     for stat in ("oadev", "mdev", "totdev"):
         fn = getattr(analysis, stat)
-
-        def one(fn: Callable[..., Any] = fn) -> Any:
-            return fn(y3, 1.0)
-
-        def copies(fn: Callable[..., Any] = fn) -> Any:
-            return [fn(np.ascontiguousarray(y3[:, c]), 1.0) for c in range(3)]
-
-        def views(fn: Callable[..., Any] = fn) -> Any:
-            return [fn(y3[:, c], 1.0) for c in range(3)]
-
-        t_one, _ = median_time(one, runs)
-        t_copies, _ = median_time(copies, runs)
-        t_views, _ = median_time(views, runs)
-        print(f"three axes {stat:6s} n={n:.0e}: one (n, 3) call {t_one:.3f} s; three calls "
-              f"on copies {t_copies:.3f} s ({t_copies / t_one:.2f}x), on column views "
-              f"{t_views:.3f} s ({t_views / t_one:.2f}x)", flush=True)
-        rows.append({"estimator": stat, "n": n, "one_call_s": t_one,
-                     "three_calls_copies_s": t_copies, "three_calls_views_s": t_views})
+        calls: dict[str, Callable[[], Any]] = {
+            "one": functools.partial(fn, y3, 1.0),
+            "copies": functools.partial(_three_calls, fn, y3, True),
+            "views": functools.partial(_three_calls, fn, y3, False),
+        }
+        for f in calls.values():
+            f()  # warm-up (EDF cache, allocator)
+        times: dict[str, list[float]] = {k: [] for k in calls}
+        for _ in range(runs):
+            for key, f in calls.items():
+                t0 = time.perf_counter()
+                f()
+                times[key].append(time.perf_counter() - t0)
+        med = {k: statistics.median(v) for k, v in times.items()}
+        ratio = {k: statistics.median(t / o for t, o in zip(times[k], times["one"], strict=True))
+                 for k in ("copies", "views")}
+        print(f"three axes {stat:6s} n={n:.0e} ({runs} interleaved runs): one (n, 3) call "
+              f"{med['one']:.3f} s; three calls on copies {med['copies']:.3f} s (per-run ratio "
+              f"{ratio['copies']:.2f}x), on column views {med['views']:.3f} s "
+              f"({ratio['views']:.2f}x)", flush=True)
+        rows.append({"estimator": stat, "n": n, "runs": runs, "one_call_s": med["one"],
+                     "three_calls_copies_s": med["copies"], "three_calls_views_s": med["views"],
+                     "ratio_copies": ratio["copies"], "ratio_views": ratio["views"]})
     return rows
 
 
@@ -199,6 +216,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="1e6 samples only")
     ap.add_argument("--long", action="store_true", help="add the 24-hour memory-mapped record")
     ap.add_argument("--long-only", action="store_true", help="only the 24-hour record")
+    ap.add_argument("--axes-only", action="store_true", help="only the three-axes comparison")
     ap.add_argument("--long-samples", type=int, default=LONG_SAMPLES)
     ap.add_argument("--long-child", nargs=2, metavar=("PATH", "N"), help=argparse.SUPPRESS)
     ap.add_argument("--json", metavar="PATH", help="also write the results as JSON")
@@ -216,7 +234,8 @@ def main(argv: list[str] | None = None) -> int:
     sizes = [10**6] if args.quick else [10**6, 10**7]
     results: dict[str, Any] = {"kernel": allan.kernel(), "estimators": [], "axes": []}
     if not args.long_only:
-        results["estimators"] = bench_estimators(sizes, args.runs)
+        if not args.axes_only:
+            results["estimators"] = bench_estimators(sizes, args.runs)
         axes_sizes = args.axes_samples or ([10**6] if args.quick else [10**6, 10**7])
         results["axes"] = [row for n in axes_sizes for row in bench_axes(n, args.runs)]
     if args.long or args.long_only:
@@ -230,9 +249,8 @@ def main(argv: list[str] | None = None) -> int:
         failed.append("totdev peak memory above 2x the input")
     if "long" in results and results["long"]["peak_rss_mib"] >= 1024:
         failed.append("24-hour record: peak RSS >= 1 GiB")
-    failed += [f"three axes {r['estimator']}: one call not cheaper than three"
-               for r in results["axes"]
-               if r["one_call_s"] >= min(r["three_calls_copies_s"], r["three_calls_views_s"])]
+    failed += [f"three axes {r['estimator']} at {r['n']:.0e}: one call not cheaper than three"
+               for r in results["axes"] if min(r["ratio_copies"], r["ratio_views"]) <= 1.0]
     print("targets:", "all met" if not failed else "NOT MET: " + "; ".join(failed))
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2))
