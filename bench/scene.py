@@ -62,6 +62,10 @@ FIR_TAPS = 120
 MAX_GRMS = 1000.0
 MAX_ASD_G2_HZ = 1.0e4
 MAX_FREQ_HZ = 1.0e5
+#: Smallest non-zero magnitude of any scene number (in its own unit: °/s, g, g²/Hz, Hz, °, ...).
+#: Far below any physical value, and far above where squares underflow (~1e-154): the budget
+#: squares and adds these, and 3e-253 °/s of noise gave a total of exactly 0.
+MIN_MAGNITUDE = 1.0e-30
 MAX_ROTATION_DPS = 1.0e4
 
 
@@ -510,6 +514,10 @@ class _Validator:
         if x < low or (x == low and not allow_zero):
             rule = ">= 0" if allow_zero else "> 0"
             raise SceneError(f"{self.where}: [{table}] {key} = {x:g} must be {rule}")
+        if 0.0 < abs(x) < MIN_MAGNITUDE:
+            zero = "0 or " if allow_zero else ""
+            raise SceneError(f"{self.where}: [{table}] {key} = {x:g} is implausibly small; "
+                             f"allowed {zero}from {MIN_MAGNITUDE:g} (check the unit)")
         if x > high:
             raise SceneError(f"{self.where}: [{table}] {key} = {x:g} is implausibly large; "
                              f"allowed up to {high:g}")

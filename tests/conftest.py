@@ -13,6 +13,14 @@ import os
 os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
 import pytest
+from hypothesis import settings
+
+# Property tests draw their examples from a fixed seed (derandomize): the same examples on
+# every run and machine, so a failure reproduces and a pass means the same thing each time.
+# `--hypothesis-profile=explore` draws fresh random examples, to look for new failures.
+settings.register_profile("default", derandomize=True)
+settings.register_profile("explore", derandomize=False)
+settings.load_profile("default")
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:

@@ -45,10 +45,14 @@ TERM_NAMES: tuple[str, ...] = tuple(_TERMS)
 #: of the tau range K and R (or Q and N) trade off against each other, and a 1-2 sigma value
 #: would be the fit's choice, not the data's.
 MIN_SIGNIFICANCE = 3.0
-#: ... and only when it is the largest contribution at two or more measured taus whose EDFs
-#: add up to at least 20 (a variance from EDF nu scatters by sqrt(2 / nu): 32 % at nu = 20).
+#: ... and only when it is the largest contribution at two or more measured taus each backed
+#: by at least 10 EDF, whose EDFs add up to at least 20 (a variance from EDF nu scatters by
+#: sqrt(2 / nu): 45 % at nu = 10, 32 % at nu = 20). Points with fewer are too loose to show a
+#: slope: on a 500 s record a K "fitted" to the last three octave points (EDF 21, 10 and 4)
+#: came out 10x the truth.
 MIN_DOMINANT_POINTS = 2
 MIN_DOMINANT_EDF = 20.0
+MIN_DOMINANT_EDF_EACH = 10.0
 _LONG_NAMES = {"Q": "quantization", "N": "angle random walk", "B": "bias instability",
                "K": "rate random walk", "R": "rate ramp"}
 
@@ -302,6 +306,7 @@ def _judge(A: NDArray[np.float64], coef: NDArray[np.float64], model: NDArray[np.
         value = math.sqrt(c)
         var_c = float(cov[j, j]) if np.isfinite(cov[j, j]) else math.inf
         sigma_val = 0.5 * math.sqrt(var_c) / value if math.isfinite(var_c) else None
+        firm = dom & (edf >= MIN_DOMINANT_EDF_EACH)
         if int(dom.sum()) < MIN_DOMINANT_POINTS or float(edf[dom].sum()) < MIN_DOMINANT_EDF:
             where = (f"only at {int(dom.sum())} tau(s) from {float(tau[dom][0]):.3g} s"
                      if dom.any()
@@ -312,6 +317,15 @@ def _judge(A: NDArray[np.float64], coef: NDArray[np.float64], model: NDArray[np.
                 f"{tau_range[0]:.3g} and {tau_range[1]:.3g} s (EDF {float(edf[dom].sum()):.3g} "
                 f"behind it, needs >= {MIN_DOMINANT_EDF:g}); so few degrees of freedom cannot "
                 "tell a slope from scatter, and a value would be an extrapolation")
+            continue
+        if int(firm.sum()) < MIN_DOMINANT_POINTS:
+            terms[name] = NoiseTerm(
+                name, _LONG_NAMES[name], None, None, term_unit, False,
+                f"not identifiable: it is the largest term at {int(dom.sum())} taus from "
+                f"{float(tau[dom].min()):.3g} to {float(tau[dom].max()):.3g} s, but only "
+                f"{int(firm.sum())} of them carry >= {MIN_DOMINANT_EDF_EACH:g} EDF (EDF "
+                f"{', '.join(f'{e:.3g}' for e in edf[dom])}); the others scatter too much to "
+                "show its slope: record longer")
             continue
         if sigma_val is None or sigma_val * MIN_SIGNIFICANCE >= value:
             terms[name] = NoiseTerm(

@@ -151,6 +151,9 @@ def test_invalid_scene_fixture_fails_with_its_stated_message(path: Path) -> None
         (_with("rotation", peak=100.0), "[rotation] key 'peak' has no unit suffix"),
         (_with("scene", extra="x"), "unknown [scene] key 'extra'; allowed: name, device"),
         ({"scene": "t"}, "[scene] must be a table"),
+        # found by the property test below: a square of 3e-253 underflows, the total was 0
+        (_with("device", output_noise_dps=3e-253),
+         "output_noise_dps = 3e-253 is implausibly small; allowed from 1e-30"),
     ],
 )
 def test_invalid_scene_document_fails_with_a_message_naming_key_and_rule(

@@ -90,3 +90,24 @@ def test_gyro_scales_from_the_register_table_match_the_data_sheet() -> None:
     # ADIS16488A data sheet: 0.02 deg/s per LSB of X_GYRO_OUT, 2^16 finer with X_GYRO_LOW.
     assert units.gyro_scale_dps_per_lsb(16) == 0.02
     assert units.gyro_scale_dps_per_lsb(32) == 0.02 / 65536.0
+
+
+def test_a_slope_only_the_loosest_points_show_is_not_identifiable() -> None:
+    """500 s of the speed-vs-error gyro (N, B, K of an ADIS16488A at 10 SPS): the last three
+    octave points (25.6-102 s) rise, but carry EDF 21, 10 and 4. K fitted to them came out 10x
+    its true value; with fewer than two dominant points of >= 10 EDF it is not identifiable,
+    and N (from 0.1 s up, EDF up to 3900) stays within 5 % of the truth (its standard error
+    from that EDF is ~1 %)."""
+    from bench import perf
+
+    rate = perf.synth_rate_noise(5000, rate_hz=10.0, arw_dps_rts=perf.TRUE_N_DPS_RTS,
+                                 bias_instability_dps=perf.TRUE_B_DPS,
+                                 rrw_dps_per_rts=perf.TRUE_K_DPS_RTS, seed=20261214,
+                                 offset_dps=0.0)
+    res = analysis.oadev(perf.to_counts(rate), 10.0)
+    terms = analysis.fit_noise_terms(perf._scaled(res, perf.GYRO_LSB_DPS))
+    k = terms.terms["K"]
+    assert not k.identifiable and k.value is None
+    assert "carry >= 10 EDF" in k.reason and "record longer" in k.reason
+    n = terms.terms["N"]
+    assert n.identifiable and n.value == pytest.approx(perf.TRUE_N_DPS_RTS, rel=0.05)
