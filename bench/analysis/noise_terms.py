@@ -45,14 +45,17 @@ TERM_NAMES: tuple[str, ...] = tuple(_TERMS)
 #: of the tau range K and R (or Q and N) trade off against each other, and a 1-2 sigma value
 #: would be the fit's choice, not the data's.
 MIN_SIGNIFICANCE = 3.0
-#: ... and only when it is the largest contribution at two or more measured taus each backed
-#: by at least 10 EDF, whose EDFs add up to at least 20 (a variance from EDF nu scatters by
-#: sqrt(2 / nu): 45 % at nu = 10, 32 % at nu = 20). Points with fewer are too loose to show a
-#: slope: on a 500 s record a K "fitted" to the last three octave points (EDF 21, 10 and 4)
-#: came out 10x the truth.
+#: ... and only when it is the largest contribution at two or more measured taus whose EDFs add
+#: up to at least 20, and where it dominates, the taus backed by at least 10 EDF each span at
+#: least an octave (a variance from EDF nu scatters by sqrt(2 / nu): 45 % at nu = 10, 32 % at
+#: nu = 20). Looser points cannot show a slope, and a denser grid adds points, not information
+#: (its neighbouring taus share their data), so the rule is a span in tau, not a count: on a
+#: 500 s record a K "fitted" to the last three octave points (EDF 21, 10 and 4) came out 10x
+#: the truth, and so did one fitted to the 10-per-decade points between 25 and 100 s.
 MIN_DOMINANT_POINTS = 2
 MIN_DOMINANT_EDF = 20.0
 MIN_DOMINANT_EDF_EACH = 10.0
+MIN_FIRM_SPAN = 2.0
 _LONG_NAMES = {"Q": "quantization", "N": "angle random walk", "B": "bias instability",
                "K": "rate random walk", "R": "rate ramp"}
 
@@ -318,14 +321,17 @@ def _judge(A: NDArray[np.float64], coef: NDArray[np.float64], model: NDArray[np.
                 f"behind it, needs >= {MIN_DOMINANT_EDF:g}); so few degrees of freedom cannot "
                 "tell a slope from scatter, and a value would be an extrapolation")
             continue
-        if int(firm.sum()) < MIN_DOMINANT_POINTS:
+        span = float(tau[firm].max() / tau[firm].min()) if firm.any() else 0.0
+        if span < MIN_FIRM_SPAN * (1.0 - 1e-9):
+            firm_range = (f"{float(tau[firm].min()):.3g}-{float(tau[firm].max()):.3g} s"
+                          if firm.any() else "none")
             terms[name] = NoiseTerm(
                 name, _LONG_NAMES[name], None, None, term_unit, False,
                 f"not identifiable: it is the largest term at {int(dom.sum())} taus from "
-                f"{float(tau[dom].min()):.3g} to {float(tau[dom].max()):.3g} s, but only "
-                f"{int(firm.sum())} of them carry >= {MIN_DOMINANT_EDF_EACH:g} EDF (EDF "
-                f"{', '.join(f'{e:.3g}' for e in edf[dom])}); the others scatter too much to "
-                "show its slope: record longer")
+                f"{float(tau[dom].min()):.3g} to {float(tau[dom].max()):.3g} s, but the ones "
+                f"that carry >= {MIN_DOMINANT_EDF_EACH:g} EDF ({firm_range}) span less than an "
+                f"octave (EDF {', '.join(f'{e:.3g}' for e in edf[dom])}); the others scatter "
+                "too much to show its slope: record longer")
             continue
         if sigma_val is None or sigma_val * MIN_SIGNIFICANCE >= value:
             terms[name] = NoiseTerm(

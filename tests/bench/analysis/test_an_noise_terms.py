@@ -95,7 +95,7 @@ def test_gyro_scales_from_the_register_table_match_the_data_sheet() -> None:
 def test_a_slope_only_the_loosest_points_show_is_not_identifiable() -> None:
     """500 s of the speed-vs-error gyro (N, B, K of an ADIS16488A at 10 SPS): the last three
     octave points (25.6-102 s) rise, but carry EDF 21, 10 and 4. K fitted to them came out 10x
-    its true value; with fewer than two dominant points of >= 10 EDF it is not identifiable,
+    its true value; where the points of >= 10 EDF span less than an octave it is not identifiable,
     and N (from 0.1 s up, EDF up to 3900) stays within 5 % of the truth (its standard error
     from that EDF is ~1 %)."""
     from bench import perf
@@ -104,10 +104,13 @@ def test_a_slope_only_the_loosest_points_show_is_not_identifiable() -> None:
                                  bias_instability_dps=perf.TRUE_B_DPS,
                                  rrw_dps_per_rts=perf.TRUE_K_DPS_RTS, seed=20261214,
                                  offset_dps=0.0)
-    res = analysis.oadev(perf.to_counts(rate), 10.0)
-    terms = analysis.fit_noise_terms(perf._scaled(res, perf.GYRO_LSB_DPS))
-    k = terms.terms["K"]
-    assert not k.identifiable and k.value is None
-    assert "carry >= 10 EDF" in k.reason and "record longer" in k.reason
-    n = terms.terms["N"]
-    assert n.identifiable and n.value == pytest.approx(perf.TRUE_N_DPS_RTS, rel=0.05)
+    counts = perf.to_counts(rate)
+    # A denser grid (10 per decade) puts more points on the same rise; it is no more support.
+    for grid in ({"taus": "octave"}, {"per_decade": 4}, {"per_decade": 10}):
+        res = analysis.oadev(counts, 10.0, **grid)
+        terms = analysis.fit_noise_terms(perf._scaled(res, perf.GYRO_LSB_DPS))
+        k = terms.terms["K"]
+        assert not k.identifiable and k.value is None, grid
+        assert "span less than an octave" in k.reason and "record longer" in k.reason
+        n = terms.terms["N"]
+        assert n.identifiable and n.value == pytest.approx(perf.TRUE_N_DPS_RTS, rel=0.05)
