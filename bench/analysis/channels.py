@@ -66,9 +66,54 @@ def _opt(value: float | None, factor: float) -> float | None:
     return None if value is None else float(value) * factor
 
 
+#: ``fit_tau_min_s="auto"``: the noise-term fit starts at this many periods of the upper edge of
+#: the rate noise density's flat band. At tau the Allan variance weighs the PSD mostly below
+#: ~1/(2 tau); from 2 / f_hi on that is below f_hi / 4, inside the flat band, so the sensor's
+#: roll-off above f_hi no longer pulls the white-noise level (ARW) down. Measured on the
+#: simulated ADIS16488A at 2460 SPS (flat to 154 Hz, poles at 404/757 Hz): all taus from
+#: 0.4 ms gave ARW 0.170 deg/rt-h against 0.244 from the PSD (-30 %); from 2 / f_hi = 13 ms
+#: (32 samples) on, 0.242 (-0.7 %).
+FIT_TAU_MIN_BAND_PERIODS = 2.0
+#: Fewest Allan points the automatic range keeps; below, the fit uses every tau.
+FIT_MIN_POINTS = 4
+
+
+def _fit_tau_min(fit_tau_min_s: float | str | None, rnd: Any, tau: NDArray[np.float64],
+                 rate_hz: float) -> tuple[float | None, str]:
+    """The shortest tau of the noise-term fit, and how it was chosen."""
+    if fit_tau_min_s is None or (not isinstance(fit_tau_min_s, str) and fit_tau_min_s <= 0):
+        return None, "every tau"
+    if isinstance(fit_tau_min_s, str):
+        if fit_tau_min_s != "auto":
+            raise AnalysisError(f"fit_tau_min_s={fit_tau_min_s!r}: give seconds, None or 'auto'")
+        if rnd is None:
+            return None, "every tau (auto: no rate noise density band to start from)"
+        f_hi = float(rnd.band_hz[1])
+        t_min = FIT_TAU_MIN_BAND_PERIODS / f_hi
+        if f_hi >= 0.95 * rate_hz / 2.0:
+            return None, ("every tau (auto: the PSD is flat up to Nyquist, no roll-off to "
+                          "step past)")
+        if t_min <= 1.0 / rate_hz:
+            return None, f"every tau (auto: 2 / {f_hi:.4g} Hz is within one sample)"
+        if int(np.count_nonzero(tau >= t_min)) < FIT_MIN_POINTS:
+            return None, (f"every tau (auto: from 2 / {f_hi:.4g} Hz = {t_min:.3g} s up there "
+                          f"are fewer than {FIT_MIN_POINTS} points)")
+        return t_min, (f"auto: 2 / {f_hi:.4g} Hz (upper edge of the flat PSD band), past the "
+                       "sensor's roll-off")
+    t_min = float(fit_tau_min_s)
+    if not math.isfinite(t_min):
+        raise AnalysisError(f"fit_tau_min_s={fit_tau_min_s!r} must be finite (seconds)")
+    if not np.any(tau >= t_min):
+        raise AnalysisError(
+            f"fit_tau_min_s={t_min:g} s is beyond the longest tau ({float(tau.max()):.4g} s); "
+            "give a shorter one, 0 for every tau, or 'auto'")
+    return t_min, "given"
+
+
 def _channel_summary(x: NDArray[Any], rate_hz: float, scale: float, *, taus: Any,
                      adev_result: allan.AllanResult, nperseg: int | None,
-                     band_hz: tuple[float, float] | None, ci_level: float) -> dict[str, Any]:
+                     band_hz: tuple[float, float] | None, ci_level: float,
+                     fit_tau_min_s: float | str | None = "auto") -> dict[str, Any]:
     mean, rms = _mean_rms(x)
     out: dict[str, Any] = {"n_samples": int(x.shape[0]), "mean_dps": mean * scale,
                            "rms_dps": rms * scale}
@@ -90,8 +135,10 @@ def _channel_summary(x: NDArray[Any], rate_hz: float, scale: float, *, taus: Any
         out["rnd_dps_rthz"] = None
         out["psd"] = {"error": str(exc)}
     a = adev_result
+    tau_min, tau_min_rule = _fit_tau_min(fit_tau_min_s, rnd, a.tau, rate_hz)
     terms: NoiseTerms = fit_noise_terms(
-        a, rnd=None if rnd is None else rnd.rnd, unit="counts" if scale != 1.0 else "deg/s"
+        a, rnd=None if rnd is None else rnd.rnd, unit="counts" if scale != 1.0 else "deg/s",
+        tau_min_s=tau_min,
     )
     n_fit = _opt(terms.N, scale)
     out["arw_deg_rthr"] = None if n_fit is None else units.arw_deg_rthr(n_fit)
@@ -124,6 +171,7 @@ def _channel_summary(x: NDArray[Any], rate_hz: float, scale: float, *, taus: Any
     nt: dict[str, Any] = {
         "no_noise": terms.no_noise, "message": terms.message,
         "tau_range_s": list(terms.tau_range_s), "n_points": terms.n_points,
+        "fit_tau_min_s": tau_min, "fit_tau_min_rule": tau_min_rule,
         "residual_rms": terms.residual_rms,
         "N_deg_rthr": _term_json(terms, "N", lambda v: units.arw_deg_rthr(v * scale), "deg/rthr"),
         "B_deg_hr": _term_json(terms, "B", lambda v: units.bias_deg_hr(v * scale), "deg/hr"),
@@ -159,7 +207,8 @@ def analyze_channels(samples: Mapping[str, ArrayLike] | ArrayLike, rate_hz: floa
                      channels: Sequence[str] | None = None, taus: Any = "octave",
                      nperseg: int | None = None, band_hz: tuple[float, float] | None = None,
                      ci_level: float = DEFAULT_CI_LEVEL,
-                     max_memory_bytes: int = allan.DEFAULT_MAX_MEMORY_BYTES) -> dict[str, Any]:
+                     max_memory_bytes: int = allan.DEFAULT_MAX_MEMORY_BYTES,
+                     fit_tau_min_s: float | str | None = "auto") -> dict[str, Any]:
     """Noise summary of gyro channels in the ``bench analyze --json`` shape.
 
     Parameters
@@ -178,6 +227,11 @@ def analyze_channels(samples: Mapping[str, ArrayLike] | ArrayLike, rate_hz: floa
     taus, nperseg, band_hz, ci_level
         Passed to :func:`bench.analysis.oadev`, :func:`bench.analysis.psd.welch_psd` and
         :func:`bench.analysis.psd.rate_noise_density`.
+    fit_tau_min_s : float, "auto" or None
+        Shortest tau of the noise-term fit, s. "auto" (default): 2 periods of the upper edge
+        of the rate noise density's flat band (:data:`FIT_TAU_MIN_BAND_PERIODS`), so that taus
+        inside the sensor's roll-off do not pull the ARW down; None or 0: every tau. The Allan
+        deviation itself is always reported at every tau.
 
     Returns
     -------
@@ -243,7 +297,7 @@ def analyze_channels(samples: Mapping[str, ArrayLike] | ArrayLike, rate_hz: floa
         arr1 = v if isinstance(v, np.ndarray) else np.asarray(v)
         out_channels[name] = _channel_summary(
             arr1, rate, factor, taus=taus, adev_result=adevs[name], nperseg=nperseg,
-            band_hz=band_hz, ci_level=ci_level)
+            band_hz=band_hz, ci_level=ci_level, fit_tau_min_s=fit_tau_min_s)
     return {
         "rate_hz": rate,
         "n_samples": max(lengths.values()),

@@ -33,8 +33,8 @@ MIN_NPERSEG = 8
 MAX_DEFAULT_NPERSEG = 1 << 16
 #: Fewest averages the default segment length aims for.
 DEFAULT_MIN_AVERAGES = 16
-#: A band is flat while its octave levels stay within this many dB of each other, plus
-#: three standard deviations of their statistical scatter.
+#: A band is flat while every two of its octave levels agree within this many dB plus three
+#: standard deviations of the scatter of their difference.
 FLAT_TOLERANCE_DB = 0.5
 
 _CHUNK_SAMPLES = 1 << 20
@@ -316,8 +316,13 @@ def _find_flat_band(freq: NDArray[np.float64], dens: NDArray[np.float64],
     for i in range(lv.size):
         for j in range(i, lv.size):
             seg = lv[i:j + 1]
-            tol = tol_base + 3.0 * float(sg[i:j + 1].max())
-            if float(seg.max() - seg.min()) > tol:
+            # Every pair of octaves must agree within the tolerance plus 3 sigma of their own
+            # difference: one loose octave (few bins at the low end of a short record) then
+            # loosens only the comparisons it is part of, and the well-measured octaves still
+            # see the roll-off (a single tolerance from the loosest sigma let a 120 s record's
+            # band run into the 154-307 Hz octave, 1.1 dB down, and read the RND 7 % low).
+            pair_tol = tol_base + 3.0 * np.hypot(sg[i:j], sg[j])
+            if np.any(np.abs(lv[i:j] - lv[j]) > pair_tol):
                 break
             if (j - i) > (best[1] - best[0]) or ((j - i) == (best[1] - best[0])
                                                  and seg.mean() < lv[best[0]:best[1] + 1].mean()):

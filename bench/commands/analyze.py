@@ -51,6 +51,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="Welch segment length (default: a power of two, >= 16 averages)")
     parser.add_argument("--band", type=float, nargs=2, metavar=("LO_HZ", "HI_HZ"),
                         help="band for the rate noise density (default: found automatically)")
+    parser.add_argument("--fit-tau-min", default="auto", metavar="SECONDS|auto",
+                        help="shortest tau of the noise-term fit: seconds, 0 for every tau, or "
+                             "auto (default: 2 periods of the upper edge of the flat PSD band, "
+                             "past the sensor's roll-off)")
     parser.add_argument("--ci-level", type=float, default=0.683,
                         help="confidence level of the intervals (default 0.683)")
     parser.add_argument("--scene", metavar="SCENE",
@@ -58,6 +62,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--reference", metavar="STATIC",
                         help="static reference for the comparison: a recording or samples "
                              "(analysed like SOURCE) or a 'bench analyze --json' file")
+
+
+def _parse_fit_tau_min(text: str) -> float | str:
+    if text == "auto":
+        return text
+    try:
+        value = float(text)
+    except ValueError as exc:
+        raise UsageError(f"--fit-tau-min {text!r}: give seconds (>= 0) or auto") from exc
+    if not math.isfinite(value) or value < 0:
+        raise UsageError(f"--fit-tau-min {text!r}: give seconds (>= 0) or auto")
+    return value
 
 
 def _parse_taus(text: str) -> Any:
@@ -182,7 +198,8 @@ def analyze_source(path: Path, args: argparse.Namespace) -> dict[str, Any]:
                                          channels=args.channel)
     result = analyze_channels(data, rate, taus=_parse_taus(args.taus), nperseg=args.nperseg,
                               band_hz=tuple(args.band) if args.band else None,
-                              ci_level=args.ci_level, **unit_opts)
+                              ci_level=args.ci_level,
+                              fit_tau_min_s=_parse_fit_tau_min(args.fit_tau_min), **unit_opts)
     return {"source": str(path), **result}
 
 
@@ -255,6 +272,9 @@ def format_text(result: dict[str, Any]) -> str:
         if nt["no_noise"]:
             lines.append(f"  noise terms          {nt['message']}")
         else:
+            lo, hi = nt["tau_range_s"]
+            lines.append(f"  noise-term fit       tau {lo:.3g}–{hi:.3g} s, {nt['n_points']} points "
+                         f"({nt.get('fit_tau_min_rule', 'every tau')})")
             for key, label, unit in (("N_deg_rthr", "angle random walk", "°/√h"),
                                      ("B_deg_hr", "bias instability", "°/h"),
                                      ("K_deg_hr_rthr", "rate random walk", "°/h/√h")):

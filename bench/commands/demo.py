@@ -275,8 +275,10 @@ def _analyse(run: _Run, axes: list[str]) -> dict[str, Any]:
     if len(taus) < 3:
         raise UsageError(f"{run.samples} samples give only {len(taus)} Allan points from "
                          f"{TAU_MIN_SAMPLES} samples up; capture longer (--seconds)")
+    # The taus start past the analog response already (TAU_MIN_SAMPLES): fit all of them.
     doc = analyze_channels({ch: run.counts[ch] for ch in axes}, run.rate_hz, unit="counts",
-                           scale=run.scale_dps, band_hz=RND_BAND_HZ, taus=taus)
+                           scale=run.scale_dps, band_hz=RND_BAND_HZ, taus=taus,
+                           fit_tau_min_s=None)
     doc.setdefault("source", str(run.path))
     doc.setdefault("rate_hz", run.rate_hz)
     doc.setdefault("n_samples", run.samples)

@@ -153,3 +153,16 @@ def test_counts_units_refuse_non_integer_values(capsys: pytest.CaptureFixture[st
     np.savetxt(path, np.array([[0.5], [1.0], [2.0]] * 100), delimiter=",")
     assert main(["analyze", str(path), "--rate", "10", "--units", "counts16"]) == 2
     assert "integer counts" in capsys.readouterr().err
+
+
+def test_fit_tau_min_option_is_parsed_and_reported(capsys: pytest.CaptureFixture[str],
+                                                   white_npy: Path) -> None:
+    doc = _run_json(capsys, str(white_npy), "--rate", "100", "--fit-tau-min", "0.5")
+    nt = doc["channels"]["gyro_x"]["noise_terms"]
+    assert nt["fit_tau_min_s"] == 0.5 and nt["fit_tau_min_rule"] == "given"
+    assert nt["tau_range_s"][0] >= 0.5
+    assert main(["analyze", str(white_npy), "--rate", "100", "-q"]) == 0
+    assert "noise-term fit       tau " in capsys.readouterr().out
+    for bad in ("soon", "-1", "nan"):
+        assert main(["analyze", str(white_npy), "--rate", "100", "--fit-tau-min", bad]) == 2
+        assert "--fit-tau-min" in capsys.readouterr().err
