@@ -18,10 +18,15 @@ with M phase points. Two engines compute the sums:
 
 * power-of-two m (the octave grid): a doubling cascade of m-sample window sums
   (:func:`_cascade`): the OADEV difference at m is D_m[j+m] - D_m[j], and D_2m is one add
-  away. Levels up to m = 2048 run inside cache-sized chunks; the levels above on one
-  whole-record array doubled in place (memory: one array the size of a float64 copy of the
-  input), or, beyond ``max_memory_bytes``, on windows of prefix sums computed on the fly.
-  Inside the chunks the OADEV and MDEV sums of squares come without a difference pass:
+  away. With the compiled kernel (``_kernels.c``, see :func:`kernel`) every level is one fused
+  pass over a whole-record array doubled in place, several levels per cache-sized sweep, and
+  TOTDEV's prefix sums and reflected ends are compiled loops too; the columns of a multi-axis
+  record run on two threads. With the numpy kernel, levels up to m = 2048 run inside
+  cache-sized chunks and the levels above on the whole-record array. Memory: one array the size
+  of a float64 copy of the input per cascade (D; G for MDEV/TDEV), for all columns at once or
+  one column at a time; beyond ``max_memory_bytes`` for one column, the levels above the
+  chunks read windows of prefix sums computed on the fly. Inside the numpy kernel's chunks the
+  OADEV and MDEV sums of squares come without a difference pass:
   sum (b - a)^2 = 2 sum a^2 + 2 sum b^2 - sum (a + b)^2, where a + b is the next level of the
   cascade (computed anyway); when the terms cancel (correlated window sums, e.g. a random
   walk) the differences are formed explicitly (:func:`_oadev_by_sums`);
