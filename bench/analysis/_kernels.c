@@ -173,6 +173,19 @@ DEFINE_RANGE_G(range_g_i64, int64_t)
 #define MAX_LEVELS 62
 #define SWEEP 8192 /* level 0 advances this many j per round */
 
+/* How far level l may go now: level 0 by one SWEEP; level l > 0 up to where level l-1 has
+ * written every position it reads (reach ahead of j), or to its end once level l-1 is done. */
+static inline Py_ssize_t wave_limit(const Py_ssize_t *F, const Py_ssize_t *n1, int l,
+                                    Py_ssize_t reach)
+{
+    if (l == 0)
+        return F[0] + SWEEP < n1[0] ? F[0] + SWEEP : n1[0];
+    if (F[l - 1] >= n1[l - 1])
+        return n1[l];
+    Py_ssize_t lim = F[l - 1] - reach;
+    return lim > n1[l] ? n1[l] : lim;
+}
+
 #define DEFINE_CASCADE_D(NAME, T, RANGE)                                                         \
     static void NAME(T *D, Py_ssize_t n, Py_ssize_t m0, int nlev, int advance_last, int ohdev,   \
                      double *out_d, double *out_h)                                               \
@@ -192,15 +205,7 @@ DEFINE_RANGE_G(range_g_i64, int64_t)
         }                                                                                        \
         while (F[nlev - 1] < n1[nlev - 1]) {                                                     \
             for (int l = 0; l < nlev; l++) {                                                     \
-                Py_ssize_t lim;                                                                  \
-                if (l == 0)                                                                      \
-                    lim = F[0] + SWEEP < n1[0] ? F[0] + SWEEP : n1[0];                           \
-                else if (F[l - 1] >= n1[l - 1])                                                  \
-                    lim = n1[l];                                                                 \
-                else {                                                                           \
-                    lim = F[l - 1] - reach[l];                                                   \
-                    if (lim > n1[l]) lim = n1[l];                                                \
-                }                                                                                \
+                Py_ssize_t lim = wave_limit(F, n1, l, reach[l]);                                 \
                 if (lim > F[l]) {                                                                \
                     int adv = l < nlev - 1 || advance_last;                                      \
                     RANGE(D, F[l], lim, m0 << l, n2[l], adv, &ad[l], &ah[l]);                    \
@@ -235,15 +240,7 @@ DEFINE_CASCADE_D(cascade_d_i64, int64_t, range_d_i64)
         }                                                                                        \
         while (F[nlev - 1] < n1[nlev - 1]) {                                                     \
             for (int l = 0; l < nlev; l++) {                                                     \
-                Py_ssize_t lim;                                                                  \
-                if (l == 0)                                                                      \
-                    lim = F[0] + SWEEP < n1[0] ? F[0] + SWEEP : n1[0];                           \
-                else if (F[l - 1] >= n1[l - 1])                                                  \
-                    lim = n1[l];                                                                 \
-                else {                                                                           \
-                    lim = F[l - 1] - 2 * (m0 << l);                                              \
-                    if (lim > n1[l]) lim = n1[l];                                                \
-                }                                                                                \
+                Py_ssize_t lim = wave_limit(F, n1, l, 2 * (m0 << l));                            \
                 if (lim > F[l]) {                                                                \
                     RANGE(G, F[l], lim, m0 << l, nu[l], &acc[l]);                                \
                     F[l] = lim;                                                                  \
@@ -355,6 +352,17 @@ static int buffer_kind(Py_buffer *view, Py_ssize_t n, Py_ssize_t m)
     return kind;
 }
 
+/* get_buffer + buffer_kind; on failure the buffer is released and -1 returned. */
+static int open_array(PyObject *obj, Py_buffer *view, Py_ssize_t n, Py_ssize_t m)
+{
+    if (get_buffer(obj, view) < 0)
+        return -1;
+    int kind = buffer_kind(view, n, m);
+    if (kind < 0)
+        PyBuffer_Release(view);
+    return kind;
+}
+
 static PyObject *py_level_d(PyObject *self, PyObject *args)
 {
     Py_buffer view;
@@ -363,13 +371,9 @@ static PyObject *py_level_d(PyObject *self, PyObject *args)
     int advance, ohdev;
     if (!PyArg_ParseTuple(args, "Onnpp", &obj, &n, &m, &advance, &ohdev))
         return NULL;
-    if (get_buffer(obj, &view) < 0)
+    int kind = open_array(obj, &view, n, m);
+    if (kind < 0)
         return NULL;
-    int kind = buffer_kind(&view, n, m);
-    if (kind < 0) {
-        PyBuffer_Release(&view);
-        return NULL;
-    }
     acc_t ad = {0.0, 0.0}, ah = {0.0, 0.0};
     Py_ssize_t n1 = n - m > 0 ? n - m : 0, n2 = ohdev && n - 2 * m > 0 ? n - 2 * m : 0;
     Py_BEGIN_ALLOW_THREADS
@@ -390,13 +394,9 @@ static PyObject *py_level_g(PyObject *self, PyObject *args)
     int advance;
     if (!PyArg_ParseTuple(args, "Onnp", &obj, &n, &m, &advance))
         return NULL;
-    if (get_buffer(obj, &view) < 0)
+    int kind = open_array(obj, &view, n, m);
+    if (kind < 0)
         return NULL;
-    int kind = buffer_kind(&view, n, m);
-    if (kind < 0) {
-        PyBuffer_Release(&view);
-        return NULL;
-    }
     acc_t acc = {0.0, 0.0};
     Py_ssize_t n1 = n - m > 0 ? n - m : 0, nu = advance && n - 2 * m > 0 ? n - 2 * m : 0;
     Py_BEGIN_ALLOW_THREADS
@@ -443,13 +443,11 @@ static PyObject *py_cascade_d(PyObject *self, PyObject *args)
     int nlev, advance_last, ohdev;
     if (!PyArg_ParseTuple(args, "Onnipp", &obj, &n, &m0, &nlev, &advance_last, &ohdev))
         return NULL;
-    if (check_levels(m0, nlev) < 0 || get_buffer(obj, &view) < 0)
+    if (check_levels(m0, nlev) < 0)
         return NULL;
-    int kind = buffer_kind(&view, n, m0);
-    if (kind < 0) {
-        PyBuffer_Release(&view);
+    int kind = open_array(obj, &view, n, m0);
+    if (kind < 0)
         return NULL;
-    }
     double sd[MAX_LEVELS], sh[MAX_LEVELS];
     Py_BEGIN_ALLOW_THREADS
     if (kind == 0)
@@ -474,13 +472,11 @@ static PyObject *py_cascade_g(PyObject *self, PyObject *args)
     int nlev, advance_last;
     if (!PyArg_ParseTuple(args, "Onnip", &obj, &n, &m0, &nlev, &advance_last))
         return NULL;
-    if (check_levels(m0, nlev) < 0 || get_buffer(obj, &view) < 0)
+    if (check_levels(m0, nlev) < 0)
         return NULL;
-    int kind = buffer_kind(&view, n, m0);
-    if (kind < 0) {
-        PyBuffer_Release(&view);
+    int kind = open_array(obj, &view, n, m0);
+    if (kind < 0)
         return NULL;
-    }
     double s[MAX_LEVELS];
     Py_BEGIN_ALLOW_THREADS
     if (kind == 0)

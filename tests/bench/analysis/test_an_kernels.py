@@ -268,9 +268,9 @@ def test_without_the_compiled_module_the_numpy_kernel_computes_everything(
 
 # ---- memory: columns one at a time before streaming ---------------------------------------
 
-def test_columns_go_one_at_a_time_when_all_at_once_exceed_the_budget(
-        monkeypatch: pytest.MonkeyPatch) -> None:
-    y = np.random.default_rng(9).standard_normal((30_000, 3))
+def _spy_cascade(monkeypatch: pytest.MonkeyPatch) -> list[tuple[int, bool]]:
+    """Record (columns, streamed) of every cascade call from now on, with one thread (so that
+    all columns go at once whenever they fit the budget)."""
     calls: list[tuple[int, bool]] = []
     original = allan._cascade
 
@@ -278,9 +278,18 @@ def test_columns_go_one_at_a_time_when_all_at_once_exceed_the_budget(
         calls.append((src.k, bool(kwargs.get("stream", False))))
         return original(src, *args, **kwargs)
 
-    monkeypatch.setattr(allan, "_THREADS", 1)  # all columns at once when they fit
-    joint = analysis.compute(y, 1.0, statistics=("oadev", "mdev"))
+    monkeypatch.setattr(allan, "_THREADS", 1)
     monkeypatch.setattr(allan, "_cascade", spy)
+    return calls
+
+
+def test_columns_go_one_at_a_time_when_all_at_once_exceed_the_budget(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    y = np.random.default_rng(9).standard_normal((30_000, 3))
+    calls = _spy_cascade(monkeypatch)
+    joint = analysis.compute(y, 1.0, statistics=("oadev", "mdev"))
+    assert calls == [(3, False)]
+    calls.clear()
     # D and G of one column: 2 x 8 bytes x 30 000 = 480 kB; of three: 1.44 MB.
     split = analysis.compute(y, 1.0, statistics=("oadev", "mdev"), max_memory_bytes=500_000)
     assert calls == [(1, False)] * 3  # in memory, column by column, not streamed
@@ -293,15 +302,7 @@ def test_columns_go_one_at_a_time_when_all_at_once_exceed_the_budget(
 
 
 def test_mdev_alone_budgets_only_its_own_array(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(allan, "_THREADS", 1)  # else the columns go one per thread anyway
     y = np.random.default_rng(10).standard_normal((30_000, 3))
-    calls: list[tuple[int, bool]] = []
-    original = allan._cascade
-
-    def spy(src: Any, *args: Any, **kwargs: Any) -> Any:
-        calls.append((src.k, bool(kwargs.get("stream", False))))
-        return original(src, *args, **kwargs)
-
-    monkeypatch.setattr(allan, "_cascade", spy)
+    calls = _spy_cascade(monkeypatch)
     analysis.mdev(y, 1.0, max_memory_bytes=3 * 30_000 * 8)  # G of three columns, no D
     assert calls == [(3, False)]
