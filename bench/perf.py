@@ -50,7 +50,6 @@ from typing import Any, TypeVar
 import numpy as np
 import numpy.typing as npt
 
-from bench.analysis.allan import kernel as allan_kernel
 from bench.errors import BenchError
 from bench.report import format_number, format_table
 
@@ -896,7 +895,7 @@ def run_suite(
         "numpy": np.__version__,
         "machine": platform.machine(),
         "cpus": _cpu_count(),
-        "allan_kernel": allan_kernel(),
+        "allan_kernel": importlib.import_module("bench.analysis.allan").kernel(),
     }
     truth = {"arw_dps_rts": TRUE_N_DPS_RTS, "bias_instability_dps": TRUE_B_DPS,
              "rrw_dps_per_rts": TRUE_K_DPS_RTS, "rate_hz": SYNTH_RATE_HZ,

@@ -1,18 +1,21 @@
 /*
  * Compiled inner loops of the Allan-family octave cascade (bench/analysis/allan.py).
  *
- * Each call does one level m of a doubling cascade on one channel, in place, in a single pass
- * over the array: the sum of squared lag-m differences (the statistic at m) and, when asked, the
- * array of the next level 2m. The numpy implementation in allan.py computes the same sums with
- * several array passes per level; this one fuses them (one read of each element per level).
+ * A level m of a doubling cascade on one channel is one pass over the array, in place: the sum
+ * of squared lag-m differences (the statistic at m) and the array of the next level 2m. The
+ * numpy implementation in allan.py computes the same sums with several array passes per level;
+ * this one fuses them, and runs several levels per cache-sized sweep.
  *
- *   level_d(D, n, m, advance, ohdev) -> (sum_j (D[j+m] - D[j])^2           over j < n - m,
- *                                        sum_j (D[j+2m] - 2 D[j+m] + D[j])^2 over j < n - 2m)
- *       D holds the m-sample window sums D_m of the rate; with advance, D[j] becomes
- *       D[j] + D[j+m] = D_2m[j] for j < n - m. (OADEV, TOTDEV interior, OHDEV.)
- *   level_g(G, n, m, advance) -> sum_j (G[j+m] - G[j])^2 over j < n - m
- *       G holds the m-sums of D_m (G_m); with advance, G[j] becomes
- *       G[j] + 2 G[j+m] + G[j+2m] = G_2m[j] for j < n - 2m. (MDEV, TDEV.)
+ *   cascade_d(D, n, m0, levels, advance_last, ohdev) -> ([OADEV sums], [OHDEV sums]): at each
+ *       level m = m0, 2 m0, ... sum_j (D[j+m] - D[j])^2 over j < n_m - m and, with ohdev,
+ *       sum_j (D[j+2m] - 2 D[j+m] + D[j])^2 over j < n_m - 2m. D holds the m0-sample window
+ *       sums of the rate; each level (the last only with advance_last) turns D[j] into
+ *       D[j] + D[j+m] = D_2m[j] for j < n_m - m, and n_2m = n_m - m. (OADEV, TOTDEV interior,
+ *       OHDEV.)
+ *   cascade_g(G, n, m0, levels, advance_last) -> [MDEV sums]: sum_j (G[j+m] - G[j])^2 over
+ *       j < n_m - m; G holds the m-sums of D_m (G_m) and each level turns G[j] into
+ *       G[j] + 2 G[j+m] + G[j+2m] = G_2m[j] for j < n_m - 2m, n_2m = n_m - 2m. (MDEV, TDEV.)
+ *   prefix, total_edges: TOTDEV's prefix sums and its reflected end terms.
  *
  * The arrays are 1-D C-contiguous float64 or int64 buffers (Python buffer protocol; no numpy
  * headers are needed to build this). Integer arrays are differenced exactly in int64 and each
@@ -363,52 +366,6 @@ static int open_array(PyObject *obj, Py_buffer *view, Py_ssize_t n, Py_ssize_t m
     return kind;
 }
 
-static PyObject *py_level_d(PyObject *self, PyObject *args)
-{
-    Py_buffer view;
-    PyObject *obj;
-    Py_ssize_t n, m;
-    int advance, ohdev;
-    if (!PyArg_ParseTuple(args, "Onnpp", &obj, &n, &m, &advance, &ohdev))
-        return NULL;
-    int kind = open_array(obj, &view, n, m);
-    if (kind < 0)
-        return NULL;
-    acc_t ad = {0.0, 0.0}, ah = {0.0, 0.0};
-    Py_ssize_t n1 = n - m > 0 ? n - m : 0, n2 = ohdev && n - 2 * m > 0 ? n - 2 * m : 0;
-    Py_BEGIN_ALLOW_THREADS
-    if (kind == 0)
-        range_d_f64((double *)view.buf, 0, n1, m, n2, advance, &ad, &ah);
-    else
-        range_d_i64((int64_t *)view.buf, 0, n1, m, n2, advance, &ad, &ah);
-    Py_END_ALLOW_THREADS
-    PyBuffer_Release(&view);
-    return Py_BuildValue("(dd)", acc_value(&ad), acc_value(&ah));
-}
-
-static PyObject *py_level_g(PyObject *self, PyObject *args)
-{
-    Py_buffer view;
-    PyObject *obj;
-    Py_ssize_t n, m;
-    int advance;
-    if (!PyArg_ParseTuple(args, "Onnp", &obj, &n, &m, &advance))
-        return NULL;
-    int kind = open_array(obj, &view, n, m);
-    if (kind < 0)
-        return NULL;
-    acc_t acc = {0.0, 0.0};
-    Py_ssize_t n1 = n - m > 0 ? n - m : 0, nu = advance && n - 2 * m > 0 ? n - 2 * m : 0;
-    Py_BEGIN_ALLOW_THREADS
-    if (kind == 0)
-        range_g_f64((double *)view.buf, 0, n1, m, nu, &acc);
-    else
-        range_g_i64((int64_t *)view.buf, 0, n1, m, nu, &acc);
-    Py_END_ALLOW_THREADS
-    PyBuffer_Release(&view);
-    return PyFloat_FromDouble(acc_value(&acc));
-}
-
 static PyObject *list_of(const double *v, int n)
 {
     PyObject *list = PyList_New(n);
@@ -425,9 +382,10 @@ static PyObject *list_of(const double *v, int n)
     return list;
 }
 
+/* After open_array (which checks m0 >= 1): 1..MAX_LEVELS levels whose m fit Py_ssize_t. */
 static int check_levels(Py_ssize_t m0, int nlev)
 {
-    if (nlev < 1 || nlev > MAX_LEVELS || m0 < 1 || (m0 << (nlev - 1)) >> (nlev - 1) != m0) {
+    if (nlev < 1 || nlev > MAX_LEVELS || (m0 << (nlev - 1)) >> (nlev - 1) != m0) {
         PyErr_Format(PyExc_ValueError, "levels=%d from m0=%zd: allowed 1..%d levels, m0 >= 1",
                      nlev, m0, MAX_LEVELS);
         return -1;
@@ -443,11 +401,13 @@ static PyObject *py_cascade_d(PyObject *self, PyObject *args)
     int nlev, advance_last, ohdev;
     if (!PyArg_ParseTuple(args, "Onnipp", &obj, &n, &m0, &nlev, &advance_last, &ohdev))
         return NULL;
-    if (check_levels(m0, nlev) < 0)
-        return NULL;
     int kind = open_array(obj, &view, n, m0);
     if (kind < 0)
         return NULL;
+    if (check_levels(m0, nlev) < 0) {
+        PyBuffer_Release(&view);
+        return NULL;
+    }
     double sd[MAX_LEVELS], sh[MAX_LEVELS];
     Py_BEGIN_ALLOW_THREADS
     if (kind == 0)
@@ -472,11 +432,13 @@ static PyObject *py_cascade_g(PyObject *self, PyObject *args)
     int nlev, advance_last;
     if (!PyArg_ParseTuple(args, "Onnip", &obj, &n, &m0, &nlev, &advance_last))
         return NULL;
-    if (check_levels(m0, nlev) < 0)
-        return NULL;
     int kind = open_array(obj, &view, n, m0);
     if (kind < 0)
         return NULL;
+    if (check_levels(m0, nlev) < 0) {
+        PyBuffer_Release(&view);
+        return NULL;
+    }
     double s[MAX_LEVELS];
     Py_BEGIN_ALLOW_THREADS
     if (kind == 0)
@@ -564,26 +526,19 @@ static PyObject *py_total_edges(PyObject *self, PyObject *args)
 
 static PyMethodDef methods[] = {
     {"cascade_d", py_cascade_d, METH_VARARGS,
-     "cascade_d(D, n, m0, levels, advance_last, ohdev) -> ([OADEV sums], [OHDEV sums]): "
-     "level_d at m0, 2 m0, ... (levels of them) in one cache-friendly sweep; every level but "
-     "the last advances, the last only with advance_last."},
+     "cascade_d(D, n, m0, levels, advance_last, ohdev) -> ([OADEV sums], [OHDEV sums]): the "
+     "D-cascade levels m0, 2 m0, ... in one cache-friendly sweep, in place; every level but "
+     "the last advances, the last only with advance_last. D: 1-D C-contiguous float64 or "
+     "int64."},
     {"cascade_g", py_cascade_g, METH_VARARGS,
-     "cascade_g(G, n, m0, levels, advance_last) -> [MDEV sums]: level_g at m0, 2 m0, ... in "
-     "one sweep (see cascade_d)."},
+     "cascade_g(G, n, m0, levels, advance_last) -> [MDEV sums]: the G-cascade levels in one "
+     "sweep (see cascade_d)."},
     {"prefix", py_prefix, METH_VARARGS,
      "prefix(out, x, start) -> last: out[i] = start + x[0] + ... + x[i] (int64 wraps modulo "
      "2^64 like numpy's cumsum). out, x: 1-D C-contiguous, both float64 or both int64."},
     {"total_edges", py_total_edges, METH_VARARGS,
      "total_edges(X, M, m) -> sum of TOTDEV's squared second differences at m over the "
      "reflected ends of the M phase points X (centres 1..m-1 and M-m..M-2)."},
-    {"level_d", py_level_d, METH_VARARGS,
-     "level_d(D, n, m, advance, ohdev) -> (sum of (D[j+m]-D[j])^2 over j < n-m, sum of "
-     "(D[j+2m]-2D[j+m]+D[j])^2 over j < n-2m if ohdev else 0.0); with advance, D[j] += D[j+m] "
-     "for j < n-m, in place. D: 1-D C-contiguous float64 or int64."},
-    {"level_g", py_level_g, METH_VARARGS,
-     "level_g(G, n, m, advance) -> sum of (G[j+m]-G[j])^2 over j < n-m; with advance, "
-     "G[j] = G[j] + 2 G[j+m] + G[j+2m] for j < n-2m, in place. G: 1-D C-contiguous float64 "
-     "or int64."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -107,12 +107,26 @@ _SCAN_ROWS = 1 << 18
 # Streamed prefix sums keep one carry every _STRIDE samples.
 _STRIDE = 1 << 15
 
-# Worker threads for the compiled whole-record levels (see _cascade); BENCH_ALLAN_THREADS=1
-# runs them in order.
+# Threads for the columns of a multi-axis record with the compiled kernel (see compute);
+# BENCH_ALLAN_THREADS=1 runs them in order.
 _THREADS = max(1, int(os.environ.get("BENCH_ALLAN_THREADS", "2") or 2))
 
 # Largest m-related factor for which the modified deviations keep their inner sums in int64.
 _INT64_LIMIT = 2**62
+
+
+def _g_fits_int64(m: int, R: float) -> bool:
+    """Whether the MDEV inner sums of level m (at most 2 m^2 R for increments within R of
+    their centre) stay in int64 with a factor 2 of margin."""
+    return 4.0 * m * m * R < _INT64_LIMIT
+
+
+def _to_float64_in_place(G: NDArray[Any]) -> NDArray[np.float64]:
+    """The exact int64 values of G as float64 in the same 8-byte slots, block by block."""
+    f = G.view(np.float64)
+    for a in range(0, G.shape[-1], _BLOCK):
+        f[..., a:a + _BLOCK] = G[..., a:a + _BLOCK].astype(np.float64)
+    return f
 
 
 #: Names accepted by :func:`use_kernel`.
@@ -1134,7 +1148,7 @@ class _Decimator:
 
 
 def _cascade(src: _Source, wanted: dict[str, set[int]], noise_ms: set[int], *,
-             stream: bool = False, threads: int | None = None) -> _Sums:
+             stream: bool = False) -> _Sums:
     """All statistics at power-of-two m from overlapping window sums D_m and G_m.
 
     D_m[j] = y_j + ... + y_{j+m-1} (m-sample sums of the rate) and G_m = the m-sample sums of
@@ -1178,7 +1192,7 @@ def _cascade(src: _Source, wanted: dict[str, set[int]], noise_ms: set[int], *,
 
     def g_stays_int(m: int) -> bool:
         # Inner sums at level m are at most 2 m^2 R; keep a factor 2 of margin below 2^63.
-        return src.is_int and 4.0 * m * m * R < _INT64_LIMIT
+        return src.is_int and _g_fits_int64(m, R)
 
     mdev_ms = wanted.get("mdev", set()) | wanted.get("tdev", set())
     d_ms = wanted.get("oadev", set()) | wanted.get("totdev", set()) | wanted.get("ohdev", set())
@@ -1192,7 +1206,7 @@ def _cascade(src: _Source, wanted: dict[str, set[int]], noise_ms: set[int], *,
 
     # The compiled kernel does every level as one fused pass over the whole record, so there
     # are no chunked levels (m_s = 0) and the whole-record arrays start at level 1.
-    compiled = _compiled is not None and _kernel_choice[0] == "compiled" and not stream
+    compiled = _use_compiled() and not stream
     if compiled:
         m_s, halo, chunk, m_g = 0, 0, _SCAN_ROWS, 1
     else:
@@ -1344,25 +1358,25 @@ def _cascade(src: _Source, wanted: dict[str, set[int]], noise_ms: set[int], *,
     # at a time (measured: a (k, L) block per numpy call spills the cache and is slower).
     for a in range(0, n_rate, chunk):
         own = min(chunk, n_rate - a)
-        first = D_glob if D_glob is not None else G_glob
-        if compiled and rate and first is not None:
-            # Level 1 of both cascades is the centred rate: written straight into place.
-            dst = first[:, a:a + own]
-            _rows_into(src, a, a + own, dst, centre if src.is_int else None)
-            if G_glob is not None and G_glob is not first:
-                G_glob[:, a:a + own] = dst
+        if compiled:
+            # Level 1 of both cascades is the centred rate: rate samples go straight into the
+            # first whole-record array, phase samples are differenced first.
+            first = D_glob if D_glob is not None else G_glob
+            if rate and first is not None:
+                level = first[:, a:a + own]
+                _rows_into(src, a, a + own, level, centre if src.is_int else None)
+            else:
+                first = None
+                level = level1(a, a + own)
+            for arr in (D_glob, G_glob):
+                if arr is not None and arr is not first:
+                    arr[:, a:a + own] = level
             if strided_ms or noise_ms:
-                dec.feed(dst)
+                dec.feed(level)
             continue
         base_all = level1(a, min(a + chunk + halo, n_rate))
         if strided_ms or noise_ms:
             dec.feed(base_all[:, :own])
-        if compiled:  # level 1 of both cascades is the (centred) rate itself
-            if D_glob is not None:
-                D_glob[:, a:a + own] = base_all[:, :own]
-            if G_glob is not None:
-                G_glob[:, a:a + own] = base_all[:, :own]
-            continue
         for c in range(k):
             for key, v in do_chunk(a, c, base_all).items():
                 if key not in acc:
@@ -1380,40 +1394,17 @@ def _cascade(src: _Source, wanted: dict[str, set[int]], noise_ms: set[int], *,
             values[(s, m)] = acc[key]
 
     # ---- whole-record levels m_g .. top ----
-    # One task per (cascade, column). The compiled levels release the GIL, so with more than
-    # one task two threads run them side by side; the numpy levels run in order (their many
-    # short numpy calls contend for the GIL: measured slower with threads). Each task writes
-    # only its own row and its own dicts, so the results do not depend on the scheduling.
-    tasks: list[tuple[str, int]] = []
-    if D_glob is not None:
-        tasks += [("d", c) for c in range(k)]
-    if G_glob is not None:
-        tasks += [("g", c) for c in range(k)]
-
-    def run_task(task: tuple[str, int]) -> tuple[dict[tuple[str, int], NDArray[np.float64]],
-                                                  dict[tuple[str, int], int]]:
-        kind, c = task
-        one: dict[tuple[str, int], NDArray[np.float64]] = {}
-        cnt: dict[tuple[str, int], int] = {}
-        if kind == "d":
-            assert D_glob is not None
-            _global_d(D_glob[c:c + 1], m_g, n_rate, wanted, top_d, None, one, cnt,
+    for c in range(k):
+        if D_glob is not None:
+            one: dict[tuple[str, int], NDArray[np.float64]] = {}
+            _global_d(D_glob[c:c + 1], m_g, n_rate, wanted, top_d, None, one, counts,
                       compiled=compiled)
-        else:
-            assert G_glob is not None
-            _global_g(G_glob[c:c + 1], m_g, n_rate, mdev_ms, top_g, R, g_stays_int(m_g), one,
-                      cnt, compiled=compiled)
-        return one, cnt
-
-    workers = _THREADS if threads is None else threads
-    if compiled and len(tasks) > 1 and workers > 1:
-        with ThreadPoolExecutor(max_workers=min(workers, len(tasks))) as pool:
-            outcomes = list(pool.map(run_task, tasks))
-    else:
-        outcomes = [run_task(t) for t in tasks]
-    for (_kind, c), (one, cnt) in zip(tasks, outcomes, strict=True):
-        _put_column(values, one, c, k)
-        counts.update(cnt)
+            _put_column(values, one, c, k)
+        if G_glob is not None:
+            one_g: dict[tuple[str, int], NDArray[np.float64]] = {}
+            _global_g(G_glob[c:c + 1], m_g, n_rate, mdev_ms, top_g, R, g_stays_int(m_g), one_g,
+                      counts, compiled=compiled)
+            _put_column(values, one_g, c, k)
     P_stream = _StreamPrefix(src) if stream else None
     if "totdev" in wanted:
         # TOTDEV = the OADEV sum (interior) plus the reflected end terms, read from the prefix
@@ -1454,6 +1445,19 @@ def _column(src: _Source, c: int) -> _Source:
                    is_int=src.is_int, centre=src.centre[sl], half_range=src.half_range[sl],
                    int_centre=src.int_centre[sl], int_lo=src.int_lo[sl], int_hi=src.int_hi[sl],
                    pages=src.pages)
+
+
+def _per_column(src: _Source, wanted: dict[str, set[int]], noise_ms: set[int],
+                workers: int) -> list[_Sums]:
+    """The cascade of each column on its own, on ``workers`` threads (1: in order). Every
+    column's arithmetic is the same either way, so the results do not depend on the threads."""
+    def one(c: int) -> _Sums:
+        return _cascade(_column(src, c), wanted, noise_ms)
+
+    if workers <= 1:
+        return [one(c) for c in range(src.k)]
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        return list(pool.map(one, range(src.k)))
 
 
 def _merge_columns(parts: list[_Sums]) -> _Sums:
@@ -1560,13 +1564,10 @@ def _global_g(G: NDArray[Any], m: int, n_rate: int, ms: set[int], top: int, R: f
         advance = 2 * m <= top
         n_md = LG - m
         acc = np.zeros(k)
-        if advance and g_int and 4.0 * (2 * m) ** 2 * R >= _INT64_LIMIT:
+        if advance and g_int and not _g_fits_int64(2 * m, R):
             # The next inner sums could leave int64: continue in float64 from the exact
             # integers, converted in place block by block.
-            Gf = G.view(np.float64)
-            for a in range(0, LG, _BLOCK):
-                Gf[:, a:a + _BLOCK] = G[:, a:a + _BLOCK].astype(np.float64)
-            G = Gf
+            G = _to_float64_in_place(G[:, :LG])
             g_int = False
             bbuf = np.empty((k, _BLOCK))
             tbuf = np.empty((k, _BLOCK))
@@ -1650,13 +1651,10 @@ def _global_g_compiled(G: NDArray[Any], m: int, ms: set[int], top: int, R: float
             j = i
             if is_int:
                 while j < len(levels) and not (2 * levels[j] <= top
-                                               and 4.0 * (2 * levels[j]) ** 2 * R >= _INT64_LIMIT):
+                                               and not _g_fits_int64(2 * levels[j], R)):
                     j += 1
-                if j == i:  # convert now, in place (same 8-byte slots), then go on in float64
-                    f = row.view(np.float64)
-                    for a in range(0, LG, _BLOCK):
-                        f[a:a + _BLOCK] = row[a:a + _BLOCK].astype(np.float64)
-                    row = f
+                if j == i:  # convert now, in place, then go on in float64
+                    row = _to_float64_in_place(row[:LG])
                     is_int = False
                     continue
             else:
@@ -1783,22 +1781,19 @@ def compute(samples: ArrayLike, rate_hz: float, *, statistics: Sequence[str] = (
     # else (one column alone is too large) the streamed form.
     column_bytes = src.n * 8 * (int(need_d) + int(need_g))
     if all(_is_pow2(m) for m in every):
+        fits_all = src.k * column_bytes <= max_memory_bytes
         mapped = src.pages is not None and src.pages.mm is not None
-        if src.k * column_bytes <= max_memory_bytes:
-            if _use_compiled() and src.k > 1 and _THREADS > 1 and not mapped:
-                # Columns side by side on two threads, each through the whole cascade (its
-                # compiled loops and most of its numpy copies release the GIL). A memory-mapped
-                # record instead goes through once for all columns (one read of the file).
-                with ThreadPoolExecutor(max_workers=min(_THREADS, src.k)) as pool:
-                    parts = list(pool.map(
-                        lambda c: _cascade(_column(src, c), wanted, noise_ms, threads=1),
-                        range(src.k)))
-                sums = _merge_columns(parts)
-            else:
-                sums = _cascade(src, wanted, noise_ms)
-        elif src.k > 1 and column_bytes <= max_memory_bytes:
-            sums = _merge_columns([_cascade(_column(src, c), wanted, noise_ms)
-                                   for c in range(src.k)])
+        # With the compiled kernel the columns of an in-memory record run side by side on
+        # threads, each through the whole cascade (its compiled loops and most of its numpy
+        # copies release the GIL); a memory-mapped record goes through once for all columns
+        # (one read of the file). The numpy kernel's many short calls contend for the GIL, so
+        # it runs in order (measured slower with threads).
+        threaded = _use_compiled() and src.k > 1 and _THREADS > 1 and not mapped and fits_all
+        if threaded or (not fits_all and src.k > 1 and column_bytes <= max_memory_bytes):
+            workers = min(_THREADS, src.k) if threaded else 1
+            sums = _merge_columns(_per_column(src, wanted, noise_ms, workers))
+        elif fits_all:
+            sums = _cascade(src, wanted, noise_ms)
         else:
             sums = _cascade(src, wanted, noise_ms, stream=True)
     else:

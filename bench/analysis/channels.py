@@ -93,8 +93,6 @@ def _fit_tau_min(fit_tau_min_s: float | str | None, rnd: Any, tau: NDArray[np.fl
         if f_hi >= 0.95 * rate_hz / 2.0:
             return None, ("every tau (auto: the PSD is flat up to Nyquist, no roll-off to "
                           "step past)")
-        if t_min <= 1.0 / rate_hz:
-            return None, f"every tau (auto: 2 / {f_hi:.4g} Hz is within one sample)"
         if int(np.count_nonzero(tau >= t_min)) < FIT_MIN_POINTS:
             return None, (f"every tau (auto: from 2 / {f_hi:.4g} Hz = {t_min:.3g} s up there "
                           f"are fewer than {FIT_MIN_POINTS} points)")

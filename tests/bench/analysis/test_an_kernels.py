@@ -33,6 +33,17 @@ def _kernels() -> Any:
     return _kernels
 
 
+def _level_d(D: np.ndarray, n: int, m: int, advance: bool, ohdev: bool) -> tuple[float, float]:
+    """One level of the compiled D cascade (``cascade_d`` with one level)."""
+    d, h = _kernels().cascade_d(D, n, m, 1, advance, ohdev)
+    return d[0], h[0]
+
+
+def _level_g(G: np.ndarray, n: int, m: int, advance: bool) -> float:
+    """One level of the compiled G cascade (``cascade_g`` with one level)."""
+    return float(_kernels().cascade_g(G, n, m, 1, advance)[0])
+
+
 def _on(kernel: str, stat: str, y: np.ndarray, rate: float, **kw: Any) -> Any:
     previous = allan.use_kernel(kernel)
     try:
@@ -55,7 +66,7 @@ def test_level_d_is_the_lag_m_difference_sum_and_the_doubling(dtype: Any, m: int
     want_d = math.fsum(((ref[m:] - ref[:-m]) ** 2).tolist())
     want_h = math.fsum(((ref[2 * m:] - 2 * ref[m:-m] + ref[:-2 * m]) ** 2).tolist())
     tail = D[n - m:].copy()
-    got_d, got_h = _kernels().level_d(D, n, m, True, True)
+    got_d, got_h = _level_d(D, n, m, True, True)
     # Sums of ~1000 squares: blocked partial sums against fsum differ by a few ulp (ints:
     # every difference is exact, only the sum rounds).
     assert got_d == pytest.approx(want_d, rel=1e-14)
@@ -75,7 +86,7 @@ def test_level_g_is_the_mdev_inner_sum_and_its_doubling(dtype: Any, m: int) -> N
     ref = G.astype(np.float64)[:n]
     want = math.fsum(((ref[m:] - ref[:-m]) ** 2).tolist())
     before = G.copy()
-    got = _kernels().level_g(G, n, m, True)
+    got = _level_g(G, n, m, True)
     assert got == pytest.approx(want, rel=1e-14)
     nu = n - 2 * m
     # ints: exact; floats: (a + c) + 2b rounds like the reference expression written so
@@ -83,7 +94,7 @@ def test_level_g_is_the_mdev_inner_sum_and_its_doubling(dtype: Any, m: int) -> N
     np.testing.assert_array_equal(G[nu:], before[nu:])
     # without advance nothing is written
     again = G.copy()
-    _kernels().level_g(again, nu, m, False)
+    _level_g(again, nu, m, False)
     np.testing.assert_array_equal(again, G)
 
 
@@ -91,22 +102,24 @@ def test_level_g_is_the_mdev_inner_sum_and_its_doubling(dtype: Any, m: int) -> N
 def test_level_functions_reject_what_they_cannot_process() -> None:
     k = _kernels()
     with pytest.raises(TypeError, match="float64 or int64"):
-        k.level_d(np.zeros(8, dtype=np.int32), 8, 1, False, False)
+        _level_d(np.zeros(8, dtype=np.int32), 8, 1, False, False)
     with pytest.raises(ValueError, match="contiguous"):
-        k.level_g(np.zeros(16)[::2], 8, 1, False)
+        _level_g(np.zeros(16)[::2], 8, 1, False)
     with pytest.raises(ValueError, match="1-D"):
-        k.level_g(np.zeros((2, 4)), 2, 1, False)
+        _level_g(np.zeros((2, 4)), 2, 1, False)
     with pytest.raises(ValueError, match="length 9 outside"):
-        k.level_g(np.zeros(8), 9, 1, False)
+        _level_g(np.zeros(8), 9, 1, False)
     with pytest.raises(ValueError, match="m=0 must be >= 1"):
-        k.level_d(np.zeros(8), 8, 0, False, False)
+        _level_d(np.zeros(8), 8, 0, False, False)
     ro = np.zeros(8)
     ro.flags.writeable = False
     with pytest.raises((ValueError, BufferError), match="read-only"):
-        k.level_g(ro, 8, 1, True)
+        _level_g(ro, 8, 1, True)
+    with pytest.raises(ValueError, match=r"allowed 1\.\.62 levels"):
+        k.cascade_g(np.zeros(8), 8, 1, 0, False)
     # fewer points than one term: zero terms, a zero sum, nothing written
     z = np.arange(4.0)
-    assert k.level_d(z, 4, 4, True, True) == (0.0, 0.0)
+    assert _level_d(z, 4, 4, True, True) == (0.0, 0.0)
     np.testing.assert_array_equal(z, np.arange(4.0))
 
 
@@ -133,7 +146,7 @@ def test_level_releases_the_gil() -> None:
     try:
         for _ in range(10):
             t0 = time.perf_counter()
-            _kernels().level_d(D, D.size, 3, False, True)  # ~10 ms: three streams of 64 MB
+            _level_d(D, D.size, 3, False, True)  # ~10 ms: three streams of 64 MB
             windows.append((t0 + 0.002, time.perf_counter()))
     finally:
         stop.set()
@@ -218,7 +231,7 @@ def test_compiled_kernel_keeps_integer_offsets_bit_identical() -> None:
 @pytest.mark.parametrize("stats", [("totdev",), ("oadev", "mdev", "ohdev")])
 def test_threaded_columns_give_the_same_bits(monkeypatch: pytest.MonkeyPatch,
                                              stats: tuple[str, ...]) -> None:
-    """Two threads (columns side by side, or D and G side by side) against one (all columns
+    """Two threads (the columns side by side) against one (all columns
     in one pass): the same arithmetic on each row, so the same bits, EDFs included."""
     y = np.random.default_rng(8).standard_normal((60_000, 3))
     previous = allan.use_kernel("compiled")
