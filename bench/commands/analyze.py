@@ -273,8 +273,9 @@ def format_text(result: dict[str, Any]) -> str:
             lines.append(f"  noise terms          {nt['message']}")
         else:
             lo, hi = nt["tau_range_s"]
-            lines.append(f"  noise-term fit       tau {lo:.3g}–{hi:.3g} s, {nt['n_points']} points: "
-                         f"{nt.get('fit_tau_min_rule', 'every tau')}")
+            rule = nt.get("fit_tau_min_rule", "every tau")
+            lines.append(f"  noise-term fit       tau {lo:.3g}–{hi:.3g} s, {nt['n_points']} "
+                         f"points: {rule}")
             for key, label, unit in (("N_deg_rthr", "angle random walk", "°/√h"),
                                      ("B_deg_hr", "bias instability", "°/h"),
                                      ("K_deg_hr_rthr", "rate random walk", "°/h/√h")):
